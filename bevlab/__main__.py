@@ -1,0 +1,5 @@
+import sys
+
+from bevlab.cli import main
+
+sys.exit(main())

@@ -1,0 +1,61 @@
+"""Geometry core: BEV grids, rigid transforms, ground-plane homographies, FOV masks and warps.
+
+Pure torch (no Lightning), batched, device-agnostic; matrices in float64. Names state their frames
+(``world_from_cam``, ``img_from_bev``). See SPEC §1 and docs/geometry.md.
+"""
+
+from bevlab.geometry.grid import BEVGrid
+from bevlab.geometry.homography import (
+    MIN_DEPTH,
+    bev_from_bev,
+    clip_img_from_bev,
+    fov_mask,
+    ground2d_from_bev,
+    ground_from_bev,
+    img_from_bev,
+    perturb_img_from_bev,
+    project_bev,
+    scale_intrinsics,
+)
+from bevlab.geometry.transforms import (
+    invert_rigid,
+    quaternion_to_matrix,
+    rigid,
+    rigid_from_av2,
+    rigid_from_nuscenes,
+    transform_points,
+)
+from bevlab.geometry.warp import (
+    bev_sampling_grid,
+    image_sampling_grid,
+    resample_bev,
+    warp_bev_to_bev,
+    warp_bev_to_image,
+    warp_image_to_bev,
+)
+
+__all__ = [
+    "BEVGrid",
+    "MIN_DEPTH",
+    "bev_from_bev",
+    "bev_sampling_grid",
+    "clip_img_from_bev",
+    "fov_mask",
+    "ground2d_from_bev",
+    "ground_from_bev",
+    "image_sampling_grid",
+    "img_from_bev",
+    "invert_rigid",
+    "perturb_img_from_bev",
+    "project_bev",
+    "quaternion_to_matrix",
+    "resample_bev",
+    "rigid",
+    "rigid_from_av2",
+    "rigid_from_nuscenes",
+    "scale_intrinsics",
+    "transform_points",
+    "warp_bev_to_bev",
+    "warp_bev_to_image",
+    "warp_image_to_bev",
+]

@@ -1,0 +1,168 @@
+"""Warping between the image plane and the BEV grid with ``grid_sample`` (SPEC §1).
+
+Sampling grids are computed in float64 from the exact homographies and cast to the tensor's dtype only for
+``grid_sample``. A feature map at any stride is assumed to cover its image (``align_corners=False``), so the
+same homography serves every feature resolution; nothing is warped at one size and then resized.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+
+from bevlab.geometry.grid import BEVGrid
+from bevlab.geometry.homography import MIN_DEPTH, project_bev
+
+
+def _normalise(coord: torch.Tensor, size: int) -> torch.Tensor:
+    """Pixel coordinate (centres at integers) -> ``grid_sample`` coordinate with ``align_corners=False``."""
+    return (2.0 * coord + 1.0) / size - 1.0
+
+
+def bev_sampling_grid(
+    img_from_bev: torch.Tensor, grid: BEVGrid, image_hw: tuple[int, int], min_depth: float = MIN_DEPTH
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Where every BEV cell looks in the image.
+
+    Args:
+        img_from_bev: ``n 3 3`` homographies to images of size ``image_hw`` (H, W).
+    Returns:
+        ``coords`` ``n h w 2`` (float64, ``grid_sample`` convention) and ``mask`` ``n h w`` (bool, the FOV:
+        in front of the camera and inside the image).
+    """
+    uv, depth = project_bev(img_from_bev, grid)
+    height, width = image_hw
+    gx = _normalise(uv[..., 0], width)
+    gy = _normalise(uv[..., 1], height)
+    mask = (depth > min_depth) & (gx >= -1) & (gx < 1) & (gy >= -1) & (gy < 1)
+    coords = torch.stack([gx, gy], dim=-1)
+    # keep rejected cells far outside so that nothing leaks in through bilinear footprints
+    coords = torch.where(mask[..., None], coords, torch.full_like(coords, -2.0))
+    return coords, mask
+
+
+def warp_image_to_bev(
+    x: torch.Tensor,
+    img_from_bev: torch.Tensor,
+    grid: BEVGrid,
+    image_hw: tuple[int, int],
+    mode: str = "bilinear",
+    min_depth: float = MIN_DEPTH,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Warp image-plane tensors to the BEV grid.
+
+    Args:
+        x: ``n c h w`` features or heatmaps at any stride of images of size ``image_hw``.
+        img_from_bev: ``n 3 3`` reference-BEV -> image homographies (for the full-size image).
+        grid: the BEV grid to sample (any stride).
+    Returns:
+        ``n c gh gw`` warped tensor (0 outside the FOV) and ``n 1 gh gw`` bool FOV mask.
+    """
+    coords, mask = bev_sampling_grid(img_from_bev, grid, image_hw, min_depth)
+    out = F.grid_sample(x, coords.to(x.dtype), mode=mode, padding_mode="zeros", align_corners=False)
+    out = out * mask[:, None].to(out.dtype)
+    return out, mask[:, None]
+
+
+def image_sampling_grid(
+    img_from_bev: torch.Tensor,
+    grid: BEVGrid,
+    image_hw: tuple[int, int],
+    out_hw: tuple[int, int],
+    min_depth: float = MIN_DEPTH,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Where every pixel of an ``out_hw`` image-plane map (covering the image) looks on the BEV grid.
+
+    Inverts the homography: for pixel ``q``, ``p = H^-1 q`` and the ground point is ``p / p_3`` at depth
+    ``1 / p_3``, so pixels whose ray misses the ground in front of the camera (sky, above the horizon) are
+    rejected exactly.
+
+    Returns:
+        ``coords`` ``n oh ow 2`` (``grid_sample`` convention on the BEV grid) and ``mask`` ``n oh ow`` bool
+        (the ray hits the ground in front of the camera inside the grid).
+    """
+    height, width = image_hw
+    oh, ow = out_hw
+    dev = img_from_bev.device
+    v = (torch.arange(oh, dtype=torch.float64, device=dev) + 0.5) * (height / oh) - 0.5
+    u = (torch.arange(ow, dtype=torch.float64, device=dev) + 0.5) * (width / ow) - 0.5
+    vv, uu = torch.meshgrid(v, u, indexing="ij")
+    q = torch.stack([uu, vv, torch.ones_like(uu)], dim=-1)  # oh ow 3
+    bev_from_img = torch.linalg.inv(img_from_bev.to(torch.float64))
+    p = torch.einsum("nij,hwj->nhwi", bev_from_img, q)
+    w3 = p[..., 2]
+    front = (w3 > 0) & (w3 < 1.0 / min_depth)
+    safe = torch.where(front, w3, torch.ones_like(w3))
+    x, z = p[..., 0] / safe, p[..., 1] / safe
+    gx = _normalise((x - grid.x_min) / grid.resolution, grid.width)
+    gy = _normalise((z - grid.z_min) / grid.resolution, grid.height)
+    mask = front & (gx >= -1) & (gx < 1) & (gy >= -1) & (gy < 1)
+    coords = torch.stack([gx, gy], dim=-1)
+    coords = torch.where(mask[..., None], coords, torch.full_like(coords, -2.0))
+    return coords, mask
+
+
+def warp_bev_to_image(
+    bev: torch.Tensor,
+    img_from_bev: torch.Tensor,
+    grid: BEVGrid,
+    image_hw: tuple[int, int],
+    out_hw: tuple[int, int],
+    mode: str = "nearest",
+    min_depth: float = MIN_DEPTH,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Warp BEV tensors into the image plane (image-level labels, back-projected predictions).
+
+    Args:
+        bev: ``n c gh gw`` on ``grid``; img_from_bev: ``n 3 3`` for images of size ``image_hw``.
+        out_hw: size of the output map (any stride of the image).
+    Returns:
+        ``n c oh ow`` (0 where the ray misses the grid) and ``n 1 oh ow`` bool validity mask.
+    """
+    coords, mask = image_sampling_grid(img_from_bev, grid, image_hw, out_hw, min_depth)
+    src = bev if bev.is_floating_point() else bev.float()
+    out = F.grid_sample(src, coords.to(src.dtype), mode=mode, padding_mode="zeros", align_corners=False)
+    out = out * mask[:, None].to(out.dtype)
+    if not bev.is_floating_point():
+        out = out.round().to(bev.dtype)
+    return out, mask[:, None]
+
+
+def warp_bev_to_bev(
+    bev: torch.Tensor,
+    dst_from_src: torch.Tensor,
+    src_grid: BEVGrid,
+    dst_grid: BEVGrid,
+    mode: str = "bilinear",
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Resample BEV maps between two ground frames (e.g. frame n's BEV -> the reference BEV, post-mean).
+
+    Args:
+        bev: ``n c sh sw`` on ``src_grid``; dst_from_src: ``n 3 3`` affine BEV metres (``bev_from_bev``).
+    Returns:
+        ``n c dh dw`` on ``dst_grid`` (0 outside ``src_grid``) and ``n 1 dh dw`` bool coverage mask.
+    """
+    p = dst_grid.cell_points(device=bev.device)  # dh dw 3
+    src_from_dst = torch.linalg.inv(dst_from_src.to(torch.float64))
+    q = torch.einsum("nij,hwj->nhwi", src_from_dst, p)
+    gx = _normalise((q[..., 0] - src_grid.x_min) / src_grid.resolution, src_grid.width)
+    gy = _normalise((q[..., 1] - src_grid.z_min) / src_grid.resolution, src_grid.height)
+    mask = (gx >= -1) & (gx < 1) & (gy >= -1) & (gy < 1)
+    coords = torch.stack([gx, gy], dim=-1)
+    out = F.grid_sample(bev, coords.to(bev.dtype), mode=mode, padding_mode="border", align_corners=False)
+    out = out * mask[:, None].to(out.dtype)
+    return out, mask[:, None]
+
+
+def resample_bev(x: torch.Tensor, src_grid: BEVGrid, dst_grid: BEVGrid, mode: str = "bilinear") -> torch.Tensor:
+    """Sample ``x`` (``n c sh sw`` on ``src_grid``) at the cells of ``dst_grid`` (same frame, any stride).
+
+    Crops and upsamples in one exact step, e.g. the BEV decoder's stride-4 extended grid -> the target grid
+    at full resolution. Cells outside ``src_grid`` take the border value.
+    """
+    dev = x.device
+    gx = _normalise((dst_grid.x_coords(device=dev) - src_grid.x_min) / src_grid.resolution, src_grid.width)
+    gy = _normalise((dst_grid.z_coords(device=dev) - src_grid.z_min) / src_grid.resolution, src_grid.height)
+    yy, xx = torch.meshgrid(gy, gx, indexing="ij")
+    coords = torch.stack([xx, yy], dim=-1).to(x.dtype).expand(x.shape[0], -1, -1, -1)
+    return F.grid_sample(x, coords, mode=mode, padding_mode="border", align_corners=False)

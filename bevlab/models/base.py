@@ -1,0 +1,95 @@
+"""Extension points: one abstract base class per swappable component (SPEC §3).
+
+Each is a plain ``nn.Module``. The task receives them by dependency injection, so a YAML names
+``class_path`` + ``init_args``; components whose sizes depend on another component are injected as
+factories (``Callable[[...], X]``, jsonargparse "instance factories") and built by the network.
+
+Shape letters: ``b`` batch, ``t`` frames of a clip, ``n`` images (``b * t`` or a subset), ``c`` channels,
+``h w`` image-plane size, ``gh gw`` BEV grid size. Image tensors are RGB in [0, 1]; BEV tensors live on a
+:class:`~bevlab.geometry.BEVGrid` (row 0 nearest, x to the right).
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import NamedTuple
+
+import torch
+from torch import nn
+
+
+class BackboneOutput(NamedTuple):
+    features: torch.Tensor
+    """``n c h/8 w/8``: the stride-8 features (``Backbone.out_channels``)."""
+    skip: torch.Tensor
+    """``n cs h/4 w/4``: stride-4 features for skip connections (``Backbone.skip_channels``)."""
+
+
+class Backbone(nn.Module, ABC):
+    """Shared image encoder: ``images`` ``n 3 h w`` (RGB in [0, 1], any size) -> :class:`BackboneOutput`.
+
+    Subclasses set ``out_channels`` and ``skip_channels`` in ``__init__`` and normalise the images themselves
+    (e.g. ImageNet mean/std), so every backbone accepts the same input.
+    """
+
+    out_channels: int
+    skip_channels: int
+
+    @abstractmethod
+    def forward(self, images: torch.Tensor) -> BackboneOutput: ...
+
+
+class ImageBranchOutput(NamedTuple):
+    static: torch.Tensor
+    """``n s h' w'`` logits of the static classes (+ occlusion last when predicted) for every frame."""
+    objects: torch.Tensor | None
+    """``b o h' w'`` logits of the objects' ground footprints for the reference frames only (None: no objects)."""
+
+
+class ImageBranch(nn.Module, ABC):
+    """Image-level decoders (paper §III-A): static decoder on every frame, object decoder on the reference.
+
+    Built by a factory called as ``factory(in_channels, skip_channels, num_static, num_objects)`` where
+    ``num_static`` counts occlusion when it is predicted. Outputs are logits at any stride of the image; the
+    network warps them to the BEV grid with the exact homographies.
+    """
+
+    @abstractmethod
+    def forward(
+        self, features: torch.Tensor, skip: torch.Tensor, reference: torch.Tensor
+    ) -> ImageBranchOutput:
+        """``features`` ``n c h/8 w/8``, ``skip`` ``n cs h/4 w/4``, ``reference`` ``n`` bool (one True per clip)."""
+
+
+class TemporalAggregator(nn.Module, ABC):
+    """Symmetric aggregation of warped BEV maps over the frames of a clip (paper Eq. 1).
+
+    ``x`` ``b t c gh gw`` warped features, ``mask`` ``b t 1 gh gw`` bool FOV masks -> ``b c gh gw``. Must not
+    depend on the order or the number of frames, and must treat masked-out cells as absent (not as zeros:
+    features are signed); a cell seen by no frame gets 0. Built by a factory called as ``factory(channels)``.
+    """
+
+    @abstractmethod
+    def forward(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor: ...
+
+
+class BEVDecoder(nn.Module, ABC):
+    """BEV decoder (paper §III-C): the aggregated map on the extended grid -> logits on the target grid.
+
+    Built by a factory called as ``factory(in_channels, skip_channels, num_outputs, extended_grid, target_grid)``
+    where ``extended_grid`` is the full-resolution extended :class:`~bevlab.geometry.BEVGrid`.
+    ``forward(x, skip)``: ``x`` ``b c gh/8 gw/8`` and ``skip`` ``b cs gh/4 gw/4`` on the extended grid at strides
+    8 and 4 -> ``b k th tw`` logits on the target grid at full resolution.
+    """
+
+    @abstractmethod
+    def forward(self, x: torch.Tensor, skip: torch.Tensor) -> torch.Tensor: ...
+
+
+EXTENSION_POINTS: dict[str, type[nn.Module]] = {
+    "backbones": Backbone,
+    "image branches": ImageBranch,
+    "aggregators": TemporalAggregator,
+    "BEV decoders": BEVDecoder,
+}
+"""Extension points listed by ``bevlab plugins`` (the data modules are added by :mod:`bevlab.plugins`)."""
