@@ -20,6 +20,7 @@ LIGHTNING_COMMANDS: dict[str, str] = {
 
 COMMANDS: dict[str, tuple[str, str]] = {
     "plugins": ("bevlab.cli.plugins", "list every resolvable component per extension point and its package"),
+    "synth": ("bevlab.cli.synth", "generate the synthetic world as a nuScenes or Argoverse 2 dataset"),
 }
 """bevlab's own commands: name -> (module with ``main(argv) -> int``, one-line help)."""
 

@@ -1,0 +1,45 @@
+"""Atomic file writes: a temporary file in the same folder, then ``os.replace`` (no half file looks complete)."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+
+def write_bytes(path: Path, data: bytes) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    with open(tmp, "wb") as f:
+        f.write(data)
+    os.replace(tmp, path)
+
+
+def write_json(path: Path, obj: Any, indent: int | None = 0) -> None:
+    write_bytes(path, json.dumps(obj, indent=indent).encode())
+
+
+def encode_image(image: np.ndarray, ext: str, quality: int = 92) -> bytes:
+    """``(H, W, 3)`` RGB (or ``(H, W)``) uint8 -> JPEG/PNG bytes."""
+    if image.ndim == 3:
+        image = image[:, :, ::-1]  # OpenCV wants BGR
+    params = [cv2.IMWRITE_JPEG_QUALITY, quality] if ext == ".jpg" else [cv2.IMWRITE_PNG_COMPRESSION, 3]
+    ok, buf = cv2.imencode(ext, np.ascontiguousarray(image), params)
+    if not ok:
+        raise RuntimeError(f"could not encode a {ext} image of shape {image.shape}")
+    return buf.tobytes()
+
+
+def write_feather(path: Path, table) -> None:
+    """A pandas DataFrame as Feather (Arrow IPC, lz4) via a temporary file."""
+    import pyarrow as pa
+    import pyarrow.feather as feather
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    feather.write_feather(pa.Table.from_pandas(table, preserve_index=False), tmp, compression="lz4")
+    os.replace(tmp, path)

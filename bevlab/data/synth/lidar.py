@@ -1,0 +1,97 @@
+"""The roof LiDAR: 32 beams x ``azimuths`` firings per revolution, the same ray caster as the camera.
+
+Each beam has its own azimuth phase (like a spinning multi-laser sensor, so angular bins of any width get
+returns from several beams). Returns get 1 cm range noise, a 1 % dropout and an intensity by material.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from bevlab.data.synth.boxes import Boxes
+from bevlab.data.synth.materials import PAINT_WHITE, PAINT_YELLOW, TERRAIN, WALKWAY, ZEBRA, MaterialMap
+from bevlab.data.synth.raycast import GROUND, cast
+from bevlab.data.synth.sensors import Rig
+
+RANGE_NOISE = 0.01
+"""Std (m) of the range noise."""
+
+
+@dataclass
+class Sweep:
+    points_world: np.ndarray
+    """``(n, 3)`` world coordinates of the returns."""
+    points_sensor: np.ndarray
+    """``(n, 3)`` the same in the LiDAR frame."""
+    intensity: np.ndarray
+    """``(n,)`` float in [0, 255]."""
+    ring: np.ndarray
+    """``(n,)`` int beam index 0..31 (0 = lowest)."""
+    box: np.ndarray
+    """``(n,)`` index of the box hit (into the boxes passed to ``simulate``), ``GROUND`` for the ground."""
+
+
+def _ray_grid(rig: Rig) -> tuple[np.ndarray, np.ndarray]:
+    step = 2 * np.pi / rig.azimuths
+    az = (np.arange(rig.azimuths)[None, :] + rig.ring_phase[:, None]) * step - np.pi  # 32 A
+    el = np.broadcast_to(rig.elevations[:, None], az.shape)
+    dirs = np.stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)], -1)
+    ring = np.broadcast_to(np.arange(len(rig.elevations))[:, None], az.shape)
+    return dirs.reshape(-1, 3), ring.reshape(-1)
+
+
+def _wrap(a: np.ndarray) -> np.ndarray:
+    return (a + np.pi) % (2 * np.pi) - np.pi
+
+
+def simulate(
+    world_from_lidar: np.ndarray, rig: Rig, boxes: Boxes, materials: MaterialMap, rng: np.random.Generator
+) -> Sweep:
+    """One sweep from the pose ``world_from_lidar`` (4x4)."""
+    dirs_s, ring = _ray_grid(rig)
+    rot = world_from_lidar[:3, :3]
+    origin = world_from_lidar[:3, 3]
+    dirs = dirs_s @ rot.T
+    order = np.argsort(np.arctan2(dirs[:, 1], dirs[:, 0]), kind="stable")  # rays sorted by world azimuth
+    dirs, ring = dirs[order], ring[order]
+    az_sorted = np.arctan2(dirs[:, 1], dirs[:, 0])
+    near = np.linalg.norm(boxes.center[:, :2] - origin[:2], axis=1) < rig.max_range + 30
+    index = np.nonzero(near)[0]
+    cand_boxes = boxes.subset(index)
+    candidates = []
+    for foot, centre in zip(cand_boxes.footprints(), cand_boxes.center):
+        rel = foot - origin[:2]
+        half_diag = np.linalg.norm(foot[0] - foot[2]) / 2
+        if np.linalg.norm(centre[:2] - origin[:2]) <= half_diag + 0.5:
+            candidates.append(slice(None))
+            continue
+        ac = np.arctan2(centre[1] - origin[1], centre[0] - origin[0])
+        rel_az = _wrap(np.arctan2(rel[:, 1], rel[:, 0]) - ac)
+        lo, hi = ac + rel_az.min() - 1e-3, ac + rel_az.max() + 1e-3
+        pieces = [(lo, hi)]
+        if lo < -np.pi:
+            pieces = [(-np.pi, hi), (lo + 2 * np.pi, np.pi)]
+        elif hi > np.pi:
+            pieces = [(lo, np.pi), (-np.pi, hi - 2 * np.pi)]
+        idx = [np.arange(*np.searchsorted(az_sorted, [a, b])) for a, b in pieces]
+        candidates.append(np.concatenate(idx))
+    hits = cast(origin, dirs, cand_boxes, candidates, max_t=rig.max_range)
+    keep = np.isfinite(hits.t) & (rng.random(len(dirs)) > 0.01)
+    t = hits.t[keep] + rng.normal(0.0, RANGE_NOISE, keep.sum())
+    pts = origin + t[:, None] * dirs[keep]
+    box = hits.index[keep]
+    intensity = np.empty(len(t))
+    ground = box == GROUND
+    mat = materials.lookup(pts[ground, :2])
+    base = np.full(len(mat), 8.0)
+    base[mat == WALKWAY] = 22.0
+    base[mat == TERRAIN] = 14.0
+    base[np.isin(mat, (PAINT_WHITE, PAINT_YELLOW, ZEBRA))] = 75.0
+    intensity[ground] = base
+    intensity[~ground] = 10.0 + 40.0 * cand_boxes.color[box[~ground]].mean(1)
+    intensity = np.clip(intensity * rng.uniform(0.8, 1.2, len(t)), 0, 255)
+    sensor = (pts - origin) @ rot  # = rot.T @ (p - o)
+    box_out = np.where(box >= 0, index[np.maximum(box, 0)], box)
+    return Sweep(pts, sensor, intensity, ring[keep], box_out)

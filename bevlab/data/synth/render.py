@@ -1,0 +1,246 @@
+"""Camera rendering: one float64 ray per pixel against the ground and the boxes, shaded, with noise.
+
+Ground colour comes from the material raster (asphalt with noise, markings, zebra stripes, paving tiles,
+grass/soil), boxes are shaded per face (sun + ambient) with their instance colour and simple details (windows,
+wheels, facade windows, foliage noise), the sky is a gradient, far points fade into haze. Lighting varies per
+scene; Gaussian sensor noise is added before 8-bit quantisation.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from bevlab.data.synth.boxes import Boxes
+from bevlab.data.synth.materials import (
+    ASPHALT,
+    CARPARK,
+    PAINT_WHITE,
+    PAINT_YELLOW,
+    TERRAIN,
+    WALKWAY,
+    ZEBRA,
+    MaterialMap,
+)
+from bevlab.data.synth.raycast import GROUND, NOTHING, Hits, cast, face_normals, local_points
+
+VEHICLES = ("vehicle.car", "vehicle.truck", "vehicle.bus.rigid", "vehicle.construction", "vehicle.emergency.police",
+            "vehicle.emergency.ambulance", "vehicle.trailer")
+
+
+@dataclass
+class Lighting:
+    sun: np.ndarray
+    """Unit vector towards the sun, world."""
+    sun_strength: float
+    ambient: float
+    tint: np.ndarray
+    """RGB multiplier of direct light."""
+    zenith: np.ndarray
+    horizon: np.ndarray
+    haze: float
+    """Distance (m) at which the scene fades by 1/e into the horizon colour."""
+    exposure: float
+    noise: float
+    """Std of the Gaussian sensor noise (0-1 scale)."""
+
+
+def scene_lighting(rng: np.random.Generator) -> Lighting:
+    overcast = rng.random() < 0.3
+    elevation = np.deg2rad(rng.uniform(15, 70))
+    azimuth = rng.uniform(-np.pi, np.pi)
+    sun = np.array([np.cos(elevation) * np.cos(azimuth), np.cos(elevation) * np.sin(azimuth), np.sin(elevation)])
+    warm = rng.uniform(0.0, 0.12)
+    return Lighting(
+        sun=sun,
+        sun_strength=rng.uniform(0.15, 0.3) if overcast else rng.uniform(0.45, 0.7),
+        ambient=rng.uniform(0.6, 0.75) if overcast else rng.uniform(0.4, 0.55),
+        tint=np.array([1.0 + warm, 1.0, 1.0 - warm]),
+        zenith=np.array([0.62, 0.64, 0.68]) if overcast else np.array([0.25, 0.45, 0.80]) * rng.uniform(0.9, 1.1),
+        horizon=np.array([0.78, 0.79, 0.80]) if overcast else np.array([0.75, 0.82, 0.90]),
+        haze=rng.uniform(150, 400),
+        exposure=rng.uniform(0.85, 1.15),
+        noise=rng.uniform(0.008, 0.025),
+    )
+
+
+def _hash(i: np.ndarray, j: np.ndarray, seed: int) -> np.ndarray:
+    h = (i * 374761393 + j * 668265263 + seed * 144665) & 0xFFFFFFFF
+    h = ((h ^ (h >> 13)) * 1274126177) & 0xFFFFFFFF
+    return ((h ^ (h >> 16)) & 0xFFFF) / 65535.0
+
+
+def value_noise(x: np.ndarray, y: np.ndarray, scale: float, seed: int = 0) -> np.ndarray:
+    """Smooth deterministic noise in [0, 1] with features about ``scale`` metres wide."""
+    u, v = x / scale, y / scale
+    i, j = np.floor(u).astype(np.int64), np.floor(v).astype(np.int64)
+    fu, fv = u - i, v - j
+    fu, fv = fu * fu * (3 - 2 * fu), fv * fv * (3 - 2 * fv)
+    a, b = _hash(i, j, seed), _hash(i + 1, j, seed)
+    c, d = _hash(i, j + 1, seed), _hash(i + 1, j + 1, seed)
+    return (a * (1 - fu) + b * fu) * (1 - fv) + (c * (1 - fu) + d * fu) * fv
+
+
+def ground_palette(style: dict) -> dict[int, np.ndarray]:
+    a = style["asphalt"]
+    w = 0.60 + style["walkway_tint"]
+    g = style["terrain_green"]
+    return {
+        TERRAIN: np.array([0.30 + 0.12 * (1 - g), 0.38 + 0.04 * g, 0.20]),
+        WALKWAY: np.array([w, w * 0.96, w * 0.90]),
+        ASPHALT: np.array([a, a, a * 1.05]),
+        CARPARK: np.array([a * 1.25, a * 1.22, a * 1.18]),
+        PAINT_WHITE: np.array([0.86, 0.86, 0.84]),
+        PAINT_YELLOW: np.array([0.86, 0.68, 0.12]),
+        ZEBRA: np.array([0.90, 0.90, 0.88]),
+    }
+
+
+def ground_colors(xy: np.ndarray, material: np.ndarray, palette: dict[int, np.ndarray]) -> np.ndarray:
+    """``(n, 3)`` albedo of ground points: material colour with texture."""
+    x, y = xy[:, 0], xy[:, 1]
+    table = np.stack([palette[k] for k in range(len(palette))])
+    col = table[material].copy()
+    fine = value_noise(x, y, 0.35, 1)
+    coarse = value_noise(x, y, 5.0, 2)
+    col *= (0.88 + 0.16 * fine + 0.10 * (coarse - 0.5))[:, None]
+    paving = material == WALKWAY
+    if paving.any():
+        gu = np.abs(((x[paving] / 0.6) % 1.0) - 0.5) > 0.44
+        gv = np.abs(((y[paving] / 0.6) % 1.0) - 0.5) > 0.44
+        col[paving] *= np.where(gu | gv, 0.8, 1.0)[:, None]
+    grass = material == TERRAIN
+    if grass.any():
+        soil = value_noise(x[grass], y[grass], 3.0, 3)[:, None]
+        col[grass] = col[grass] * (1 - 0.4 * soil) + np.array([0.45, 0.38, 0.28]) * 0.4 * soil
+    return col
+
+
+def box_albedo(boxes: Boxes, hits: Hits, local: np.ndarray, on_box: np.ndarray) -> np.ndarray:
+    """``(m, 3)`` albedo of the box hits ``on_box`` (a mask over rays), with per-style details."""
+    b = hits.index[on_box]
+    col = boxes.color[b].astype(np.float64)
+    name = boxes.name[b]
+    z = local[on_box, 2]
+    h = boxes.size[b, 2]
+    along = local[on_box, 0]
+    side = hits.axis[on_box] != 2
+    vehicle = np.isin(name, VEHICLES)
+    window = vehicle & side & (z > 0.58 * h) & (z < 0.88 * h) & (name != "vehicle.trailer")
+    col[window] = np.array([0.12, 0.14, 0.18])
+    wheels = vehicle & side & (z < 0.32)
+    col[wheels] = np.array([0.06, 0.06, 0.06])
+    person = np.isin(name, ("human.pedestrian.adult", "human.pedestrian.wheelchair",
+                            "human.pedestrian.personal_mobility"))
+    legs = person & (z < 0.48 * h)
+    col[legs] *= 0.45
+    head = person & (z > 0.88 * h)
+    col[head] = np.array([0.55, 0.40, 0.30])
+    cone = name == "movable_object.trafficcone"
+    col[cone & (z > 0.5 * h) & (z < 0.7 * h)] = np.array([0.95, 0.95, 0.95])
+    building = name == "building"
+    if building.any():
+        lateral = np.where(hits.axis[on_box] == 0, local[on_box, 1], along)[building]
+        zb = z[building]
+        win = side[building] & ((zb % 3.2) > 1.0) & ((zb % 3.2) < 2.3) & ((lateral % 3.5) > 1.0) & (zb > 1.2)
+        cb = col[building]
+        cb[win] = cb[win] * 0.35 + np.array([0.10, 0.14, 0.20])
+        col[building] = cb
+    crown = name == "tree_crown"
+    if crown.any():
+        n = value_noise(along[crown] * 3 + z[crown], local[on_box, 1][crown] * 3 + z[crown], 0.4, 7)
+        col[crown] *= (0.7 + 0.6 * n)[:, None]
+    return col
+
+
+def _candidates(boxes: Boxes, cam_from_world: np.ndarray, k: np.ndarray, hw: tuple[int, int]) -> list:
+    h, w = hw
+    corners = boxes.corners()  # n 8 3
+    cam = corners @ cam_from_world[:3, :3].T + cam_from_world[:3, 3]
+    out = []
+    for c in cam:
+        depth = c[:, 2]
+        if (depth <= 0.05).all():
+            out.append(np.zeros(0, dtype=np.int64))
+            continue
+        if (depth <= 0.05).any():
+            out.append(slice(None))
+            continue
+        uv = c @ k.T
+        uv = uv[:, :2] / uv[:, 2:]
+        u0, v0 = np.floor(uv.min(0)).astype(int) - 1
+        u1, v1 = np.ceil(uv.max(0)).astype(int) + 2
+        u0, v0, u1, v1 = max(u0, 0), max(v0, 0), min(u1, w), min(v1, h)
+        if u1 <= u0 or v1 <= v0:
+            out.append(np.zeros(0, dtype=np.int64))
+            continue
+        rows, cols = np.mgrid[v0:v1, u0:u1]
+        out.append((rows * w + cols).ravel())
+    return out
+
+
+def pixel_rays(k: np.ndarray, world_from_cam: np.ndarray, hw: tuple[int, int]) -> np.ndarray:
+    """``(H * W, 3)`` world directions of pixel centres, scaled so that the ray parameter is camera depth."""
+    h, w = hw
+    v, u = np.mgrid[0:h, 0:w].astype(np.float64)
+    pix = np.stack([u.ravel(), v.ravel(), np.ones(h * w)], 1)
+    d_cam = pix @ np.linalg.inv(k).T
+    return d_cam @ world_from_cam[:3, :3].T
+
+
+def render(
+    world_from_cam: np.ndarray,
+    k: np.ndarray,
+    hw: tuple[int, int],
+    boxes: Boxes,
+    materials: MaterialMap,
+    palette: dict[int, np.ndarray],
+    light: Lighting,
+    rng: np.random.Generator,
+    max_distance: float = 400.0,
+) -> tuple[np.ndarray, Hits]:
+    """Render one image.
+
+    Args:
+        world_from_cam: 4x4 camera pose (OpenCV axes).
+        k: 3x3 intrinsics; hw: (H, W).
+        boxes: every box that may be visible (objects and occluders).
+    Returns:
+        ``(H, W, 3)`` uint8 RGB and the per-pixel hits (``Hits.index`` indexes ``boxes``).
+    """
+    origin = world_from_cam[:3, 3]
+    dirs = pixel_rays(k, world_from_cam, hw)
+    cam_from_world = np.linalg.inv(world_from_cam)
+    rel = boxes.center - origin
+    near = np.linalg.norm(rel[:, :2], axis=1) < max_distance * 0.5
+    cand_boxes = boxes.subset(np.nonzero(near)[0])
+    cands = _candidates(cand_boxes, cam_from_world, k, hw)
+    hits = cast(origin, dirs, cand_boxes, cands, max_t=max_distance)
+    # map candidate indices back to the caller's box indices
+    idx = np.nonzero(near)[0]
+    on_box = hits.index >= 0
+    points = hits.points(origin, dirs)
+    normals = face_normals(cand_boxes, hits)
+    color = np.zeros((len(dirs), 3))
+
+    ground = hits.index == GROUND
+    color[ground] = ground_colors(points[ground, :2], materials.lookup(points[ground, :2]), palette)
+    if on_box.any():
+        local = local_points(cand_boxes, hits, points)
+        color[on_box] = box_albedo(cand_boxes, hits, local, on_box)
+    lit = light.ambient + light.sun_strength * np.clip(normals @ light.sun, 0.0, None)
+    color = color * lit[:, None] * light.tint
+
+    sky = hits.index == NOTHING
+    elev = dirs[:, 2] / np.linalg.norm(dirs, axis=1)
+    mix = np.clip(elev, 0.0, 1.0) ** 0.6
+    color[sky] = light.horizon * (1 - mix[sky, None]) + light.zenith * mix[sky, None]
+    dist = np.where(sky, np.inf, np.linalg.norm(points - origin, axis=1))
+    fade = np.exp(-np.where(sky, 0.0, dist) / light.haze)[:, None]
+    color = np.where(sky[:, None], color, color * fade + light.horizon * (1 - fade))
+
+    color = color * light.exposure + rng.normal(0.0, light.noise, color.shape)
+    image = (np.clip(color, 0.0, 1.0) * 255 + 0.5).astype(np.uint8).reshape(hw[0], hw[1], 3)
+    hits.index = np.where(on_box, idx[np.maximum(hits.index, 0)], hits.index)
+    return image, hits

@@ -1,0 +1,225 @@
+"""The world: towns per location, scenes (ego drive + traffic + lighting) and what the sensors see.
+
+Everything is a pure function of ``(params, seed)``: a town from ``(seed, location)``, a scene from
+``(seed, scene index)``, a sensor rig from ``(seed, format, scene index)``, so any process can rebuild exactly
+the part it needs and both output formats show the same world.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+
+from bevlab.data.synth.boxes import Boxes
+from bevlab.data.synth.layout import LOCATIONS, Location, build_location
+from bevlab.data.synth.lidar import Sweep, simulate
+from bevlab.data.synth.materials import MaterialMap, build_material_map
+from bevlab.data.synth.objects import Track, populate, tracks_to_boxes
+from bevlab.data.synth.presets import STEPS_PER_KEYFRAME, SWEEP_HZ, SynthParams, resolve_params
+from bevlab.data.synth.raycast import cast
+from bevlab.data.synth.render import Lighting, ground_palette, render, scene_lighting
+from bevlab.data.synth.seeding import rng
+from bevlab.data.synth.sensors import Rig, make_rig, world_from_ego
+from bevlab.data.synth.trajectory import drive, random_route
+
+FIRST_SCENE_NUMBER = 5000
+"""Scene names start at ``scene-5000`` (real nuScenes scene numbers end at 1110)."""
+EGO_SIZE = (1.9, 4.7, 1.6)
+"""Ego vehicle (width, length, height); its origin is the rear axle on the ground, 1.35 m behind the centre."""
+ANNOTATION_RADIUS = 80.0
+"""Objects are annotated when their centre is within this distance (m) of the ego."""
+VISIBILITY_BINS = (0.4, 0.6, 0.8)
+"""nuScenes visibility tokens "1".."4": visible fraction below 40 %, 60 %, 80 %, above."""
+
+
+@dataclass(frozen=True)
+class ScenePlan:
+    index: int
+    name: str
+    location: str
+    split: str
+    """``train`` or ``val``."""
+
+
+def val_indices(n: int) -> set[int]:
+    """About 20 % of ``n`` scenes, spread evenly (so over all locations); none when ``n == 1``."""
+    if n < 2:
+        return set()
+    n_val = max(1, int(round(n / 5)))
+    return {int((k + 0.5) * n / n_val) for k in range(n_val)}
+
+
+@dataclass
+class Scene:
+    """One drive: ego poses and object tracks at 10 Hz steps (keyframes every ``STEPS_PER_KEYFRAME`` steps)."""
+
+    plan: ScenePlan
+    times: np.ndarray
+    """``(T,)`` seconds from the scene start."""
+    ego_xy: np.ndarray
+    ego_yaw: np.ndarray
+    tracks: list[Track]
+    lighting: Lighting
+
+    @property
+    def keyframe_steps(self) -> list[int]:
+        return list(range(0, len(self.times), STEPS_PER_KEYFRAME))
+
+    def world_from_ego(self, step: int) -> np.ndarray:
+        return world_from_ego(self.ego_xy[step], self.ego_yaw[step])
+
+    def boxes(self, step: int) -> Boxes:
+        """Every object at ``step`` (``Boxes.ident`` = track index)."""
+        return tracks_to_boxes(self.tracks, step)
+
+    def annotated(self, step: int) -> np.ndarray:
+        """Track indices annotated at ``step`` (centre within ``ANNOTATION_RADIUS`` of the ego)."""
+        if not self.tracks:
+            return np.zeros(0, dtype=np.int64)
+        xy = np.array([t.xy[step] for t in self.tracks])
+        return np.nonzero(np.linalg.norm(xy - self.ego_xy[step], axis=1) <= ANNOTATION_RADIUS)[0]
+
+
+@dataclass
+class Observation:
+    """What the sensors of one frame recorded, and the ground truth to relate it to the world."""
+
+    image: np.ndarray
+    """``(H, W, 3)`` uint8 RGB."""
+    sweep: Sweep
+    world_from_cam: np.ndarray
+    world_from_lidar: np.ndarray
+    objects: Boxes
+    """Every object at this step (``ident`` = track index)."""
+    pixel_box: np.ndarray
+    """``(H, W)`` int: index into ``objects`` (>= 0), ``-1`` ground, ``-2`` sky, ``<= -3`` an occluder."""
+    lidar_points_per_track: dict[int, int]
+    visibility: dict[int, float]
+    """Visible fraction per track index (in this camera)."""
+
+
+def _ego_footprints(xy: np.ndarray, yaw: np.ndarray, margin: float = 1.0) -> np.ndarray:
+    w, length, _ = EGO_SIZE
+    c, s = np.cos(yaw), np.sin(yaw)
+    fwd = np.stack([c, s], -1)
+    left = np.stack([-s, c], -1)
+    centre = xy + 1.35 * fwd
+    hl, hw = length / 2 + margin, w / 2 + margin
+    return np.stack([centre - hl * fwd - hw * left, centre + hl * fwd - hw * left,
+                     centre + hl * fwd + hw * left, centre - hl * fwd + hw * left], 1)
+
+
+class World:
+    """The synthetic world of ``(params, seed)``; towns, materials and scenes are built on first use."""
+
+    def __init__(self, params: SynthParams, seed: int = 0):
+        self.params = params
+        self.seed = int(seed)
+        val = val_indices(params.scenes)
+        self.scenes = [
+            ScenePlan(i, f"scene-{FIRST_SCENE_NUMBER + i:04d}", LOCATIONS[i % len(LOCATIONS)],
+                      "val" if i in val else "train")
+            for i in range(params.scenes)
+        ]
+        self._locations: dict[str, Location] = {}
+        self._materials: tuple[str, MaterialMap] | None = None
+
+    @cached_property
+    def locations_used(self) -> list[str]:
+        return [loc for loc in LOCATIONS if any(s.location == loc for s in self.scenes)]
+
+    def location(self, name: str) -> Location:
+        if name not in LOCATIONS:
+            raise ValueError(f"unknown location {name!r}; locations are {', '.join(LOCATIONS)}")
+        if name not in self._locations:
+            self._locations[name] = build_location(name, self.params, rng(self.seed, "location", name))
+        return self._locations[name]
+
+    def materials(self, name: str) -> MaterialMap:
+        """The ground-material raster of a location (one kept in memory at a time)."""
+        if self._materials is None or self._materials[0] != name:
+            self._materials = (name, build_material_map(self.location(name), self.params.material_resolution))
+        return self._materials[1]
+
+    def scene(self, index: int) -> Scene:
+        plan = self.scenes[index]
+        loc = self.location(plan.location)
+        r = rng(self.seed, "scene", index)
+        times = np.arange(self.params.steps_per_scene) / SWEEP_HZ
+        v_max = r.uniform(6.0, 12.5)
+        duration = float(times[-1])
+        route, s0 = random_route(loc, r, v_max * duration + 40.0)
+        s = drive(route, s0, v_max, times)
+        ego_xy, ego_yaw = route.pose(s)
+        tracks = populate(loc, r, times, ego_xy, _ego_footprints(ego_xy, ego_yaw),
+                          density=self.params.traffic_density)
+        return Scene(plan, times, ego_xy, ego_yaw, tracks, scene_lighting(r))
+
+    def rig(self, fmt: str, index: int) -> Rig:
+        size = self.params.image_size if fmt == "nuscenes" else self.params.av2_image_size
+        return make_rig(fmt, size, self.params.lidar_azimuths, rng(self.seed, "rig", fmt, index))
+
+    def occluders_near(self, location: str, xy: np.ndarray, radius: float = 160.0) -> Boxes:
+        occ = self.location(location).occluders
+        return occ.subset(np.nonzero(np.linalg.norm(occ.center[:, :2] - xy, axis=1) < radius)[0])
+
+    def observe(self, scene: Scene, step: int, rig: Rig, fmt: str) -> Observation:
+        """Render the camera and simulate the LiDAR of ``scene`` at ``step``."""
+        loc = self.location(scene.plan.location)
+        materials = self.materials(scene.plan.location)
+        world_from_ego_ = scene.world_from_ego(step)
+        world_from_cam = world_from_ego_ @ rig.ego_from_cam
+        world_from_lidar = world_from_ego_ @ rig.ego_from_lidar
+        objects = scene.boxes(step)
+        occluders = self.occluders_near(scene.plan.location, scene.ego_xy[step])
+        every = Boxes.concat([objects, occluders])
+        noise = rng(self.seed, "noise", fmt, scene.plan.index, step)
+        image, hits = render(world_from_cam, rig.intrinsics, rig.image_size, every, materials,
+                             ground_palette(loc.style), scene.lighting, noise)
+        sweep = simulate(world_from_lidar, rig, every, materials, noise)
+        n = len(objects)
+        pixel_box = np.where(hits.index >= n, -3 - (hits.index - n), hits.index).reshape(rig.image_size)
+        on_obj = sweep.box[(sweep.box >= 0) & (sweep.box < n)]
+        counts = np.bincount(objects.ident[on_obj], minlength=len(scene.tracks)) if n else np.zeros(0, int)
+        return Observation(
+            image=image, sweep=sweep, world_from_cam=world_from_cam, world_from_lidar=world_from_lidar,
+            objects=objects, pixel_box=pixel_box, lidar_points_per_track=dict(enumerate(counts.tolist())),
+            visibility=_visibility(world_from_cam, rig, objects, every),
+        )
+
+
+def _visibility(world_from_cam: np.ndarray, rig: Rig, objects: Boxes, every: Boxes) -> dict[int, float]:
+    """Fraction of 27 points spread through each object whose line of sight from the camera meets that object
+    first and that project into the image."""
+    if not len(objects):
+        return {}
+    g = np.array([-0.42, 0.0, 0.42])
+    local = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3)  # 27 3 in units of l, w, h
+    pts = (np.einsum("nij,nkj->nki", objects.rotation(), local[None] * objects.size[:, None][..., [1, 0, 2]])
+           + objects.center[:, None])  # n 27 3
+    origin = world_from_cam[:3, 3]
+    cam_from_world = np.linalg.inv(world_from_cam)
+    cam = pts @ cam_from_world[:3, :3].T + cam_from_world[:3, 3]
+    uv = cam @ rig.intrinsics.T
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u, v = uv[..., 0] / uv[..., 2], uv[..., 1] / uv[..., 2]
+    h, w = rig.image_size
+    in_image = (cam[..., 2] > 0.1) & (u >= -0.5) & (u < w - 0.5) & (v >= -0.5) & (v < h - 0.5)
+    seen = np.zeros(in_image.shape, dtype=bool)
+    look = np.nonzero(in_image.any(1))[0]  # objects with a point in the image
+    if len(look):
+        dirs = (pts[look] - origin).reshape(-1, 3)
+        near = np.nonzero(np.linalg.norm(every.center - origin, axis=1) < ANNOTATION_RADIUS + 60)[0]
+        hits = cast(origin, dirs, every.subset(near), [slice(None)] * len(near), max_t=1.0 + 1e-6)
+        first = near[np.maximum(hits.index, 0)]
+        owner = np.repeat(look, len(local))
+        seen[look] = ((hits.index >= 0) & (first == owner)).reshape(len(look), -1) & in_image[look]
+    return {int(objects.ident[i]): float(seen[i].mean()) for i in range(len(objects))}
+
+
+def build_world(preset: str | SynthParams = "small", seed: int = 0, **overrides) -> World:
+    """The world of a preset (name or ``SynthParams``) and seed; ``overrides`` as for ``resolve_params``
+    (``scenes``, ``samples_per_scene``, ``image_size``)."""
+    return World(resolve_params(preset, **overrides), seed)
