@@ -15,22 +15,44 @@ log = logging.getLogger("bevlab")
 def build_parser() -> ArgumentParser:
     parser = ArgumentParser(
         prog="bevlab synth",
-        description="Generate bevlab's synthetic world (a town with roads, lanes, crossings, walkways, car parks, "
+        description="Generate bevlab's synthetic world (a town with roads, lanes, crossings, walkways, car "
+        "parks, "
         "buildings, trees and traffic) and write it in the nuScenes v1.0 format or the Argoverse 2 sensor "
-        "format, readable by nuscenes-devkit / av2 like the real datasets. Deterministic for a seed; resumable.",
+        "format, readable by nuscenes-devkit / av2 like the real datasets. Deterministic for a seed; "
+        "resumable.",
     )
     parser.add_argument("--format", choices=["nuscenes", "av2"], default="nuscenes", help="output format")
-    parser.add_argument("--out", required=True, help="output folder (new, empty, or an earlier run to resume)")
-    parser.add_argument("--preset", choices=list(PRESETS), default="small",
-                        help="size: tiny (unit tests), small (quickstart), benchmark (ablation reproduction)")
-    parser.add_argument("--scenes", type=int, default=None, help="number of scenes / logs (overrides the preset)")
-    parser.add_argument("--samples-per-scene", type=int, default=None,
-                        help="keyframes per scene at 2 Hz (Argoverse 2: 5x as many sweeps at 10 Hz)")
-    parser.add_argument("--image-size", type=int, nargs=2, metavar=("H", "W"), default=None,
-                        help="camera image size (default: the preset's, portrait for av2)")
+    parser.add_argument(
+        "--out", required=True, help="output folder (new, empty, or an earlier run to resume)"
+    )
+    parser.add_argument(
+        "--preset",
+        choices=list(PRESETS),
+        default="small",
+        help="size: tiny (unit tests), small (quickstart), benchmark (ablation reproduction)",
+    )
+    parser.add_argument(
+        "--scenes", type=int, default=None, help="number of scenes / logs (overrides the preset)"
+    )
+    parser.add_argument(
+        "--samples-per-scene",
+        type=int,
+        default=None,
+        help="keyframes per scene at 2 Hz (Argoverse 2: 5x as many sweeps at 10 Hz)",
+    )
+    parser.add_argument(
+        "--image-size",
+        type=int,
+        nargs=2,
+        metavar=("H", "W"),
+        default=None,
+        help="camera image size (default: the preset's, portrait for av2)",
+    )
     parser.add_argument("--seed", type=int, default=0, help="seed of the world")
     parser.add_argument("--version", default="v1.0-synth", help="nuScenes version folder name")
-    parser.add_argument("--workers", type=int, default=1, help="parallel processes (the output does not change)")
+    parser.add_argument(
+        "--workers", type=int, default=1, help="parallel processes (the output does not change)"
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     return parser
 
@@ -42,9 +64,16 @@ def main(argv: list[str]) -> int:
     start = time.perf_counter()
     try:
         root = generate(
-            cfg.out, cfg.format, cfg.preset, scenes=cfg.scenes, samples_per_scene=cfg.samples_per_scene,
-            image_size=tuple(cfg.image_size) if cfg.image_size else None, seed=cfg.seed, version=cfg.version,
-            workers=cfg.workers, progress=not cfg.no_progress,
+            cfg.out,
+            cfg.format,
+            cfg.preset,
+            scenes=cfg.scenes,
+            samples_per_scene=cfg.samples_per_scene,
+            image_size=tuple(cfg.image_size) if cfg.image_size else None,
+            seed=cfg.seed,
+            version=cfg.version,
+            workers=cfg.workers,
+            progress=not cfg.no_progress,
         )
     except SynthError as e:
         log.error(str(e))

@@ -1,39 +1,40 @@
-"""The synthetic world: bevlab's embedded default dataset, written in the real nuScenes and Argoverse 2 formats.
+"""The synthetic world: bevlab's embedded default dataset, in the real nuScenes and Argoverse 2 formats.
 
-Generate it::
+Generate it (or run ``bevlab synth --format nuscenes --out data/synthetic``)::
 
     from bevlab.data.synth import generate
-    root = generate("data/synthetic", "nuscenes", "small", seed=0)     # or: bevlab synth --format nuscenes ...
+    root = generate("data/synthetic", "nuscenes", "small", seed=0)
 
 then read it with nuscenes-devkit (``NuScenes("v1.0-synth", root)``, ``NuScenesMap(root, location)``) or av2
-(``AV2SensorDataLoader(root / "train", root / "train")``), like real data. The same seed gives the same world in
-both formats and byte-identical files; ``workers`` does not change the output.
+(``AV2SensorDataLoader(root / "train", root / "train")``), like real data. The same seed gives the same world
+in both formats and byte-identical files; ``workers`` does not change the output.
 
-Ground truth, for tests of the label pipeline (world metres: the nuScenes global / Argoverse 2 city frame)::
+Ground truth for tests of the label pipeline, in world metres (the nuScenes global / Argoverse 2 city frame)::
 
-    world = build_world("tiny", seed=0)          # or build_world(SynthParams(...), seed), overrides as generate()
-    world.scenes                                 # [ScenePlan(index, name "scene-5000", location, split)]
+    world = build_world("tiny", seed=0)        # or (SynthParams(...), seed); overrides as in generate()
+    world.scenes                               # [ScenePlan(index, name "scene-5000", location, split)]
     loc = world.location("boston-seaport")
-    loc.static["walkway"]                        # shapely MultiPolygon per STATIC_CLASSES name
-    loc.occluders                                # Boxes: buildings, walls, tree trunks and crowns
-    scene = world.scene(0)                       # ego path and object tracks at 10 Hz
-    scene.keyframe_steps                         # steps of the nuScenes keyframes (every 5th)
-    scene.boxes(step)                            # Boxes: centre (z = h / 2), size (w, l, h), yaw, name = category
-    scene.world_from_ego(step)                   # 4x4 pose
-    obs = world.observe(scene, step, world.rig("nuscenes", 0), "nuscenes")   # image, LiDAR sweep, per-pixel hits
+    loc.static["walkway"]                      # shapely MultiPolygon per STATIC_CLASSES name
+    loc.occluders                              # Boxes: buildings, walls, tree trunks and crowns
+    scene = world.scene(0)                     # the ego path and object tracks at 10 Hz
+    scene.keyframe_steps                       # steps of the nuScenes keyframes (every 5th)
+    scene.boxes(step)                          # Boxes: centre (z = h/2), size (w, l, h), yaw, name (category)
+    scene.world_from_ego(step)                 # 4x4 pose
+    world.occluders_near(loc.name, xy)         # occluders around a point
+    obs = world.observe(scene, step, world.rig("nuscenes", 0), "nuscenes")  # image, LiDAR, per-pixel hits
 
-Modules: ``presets`` (sizes), ``layout`` (road network and map polygons), ``occluders`` (buildings, walls, trees),
-``objects`` (categories, traffic), ``trajectory`` (lane routes, speed profiles), ``sensors`` (camera and LiDAR
-rigs), ``raycast`` (ray caster), ``materials`` and ``render`` (camera images), ``lidar`` (sweeps), ``world``
-(scenes and observations), ``nuscenes_writer``, ``av2_writer``, ``generate`` (parallel, resumable writing).
-See docs/synthetic.md.
+Modules: ``presets`` (sizes), ``layout`` (road network, map polygons), ``occluders`` (buildings, walls,
+trees), ``objects`` (categories, traffic), ``trajectory`` (lane routes, speed profiles), ``sensors`` (camera
+and LiDAR rigs), ``raycast`` (the ray caster), ``materials`` and ``render`` (camera images), ``lidar``
+(sweeps), ``world`` (scenes, observations), ``nuscenes_writer``, ``av2_writer``, ``runner`` (``generate``:
+parallel, resumable writing). See docs/synthetic.md.
 """
 
 from bevlab.data.synth.boxes import Boxes
-from bevlab.data.synth.generate import GENERATOR_VERSION, SynthError, generate
 from bevlab.data.synth.layout import AV2_CITIES, LOCATIONS, Location
 from bevlab.data.synth.objects import CATEGORIES
 from bevlab.data.synth.presets import PRESETS, SynthParams, resolve_params
+from bevlab.data.synth.runner import GENERATOR_VERSION, SynthError, generate
 from bevlab.data.synth.world import Observation, Scene, ScenePlan, World, build_world
 
 __all__ = [

@@ -19,7 +19,7 @@ class Boxes:
     yaw: np.ndarray
     """``(n,)`` float64 heading of the length axis, radians."""
     name: np.ndarray
-    """``(n,)`` str: the nuScenes category of an object, or the occluder kind (``building``, ``wall``, ...)."""
+    """``(n,)`` str: the nuScenes category of an object, or the occluder kind (``building``, ...)."""
     color: np.ndarray
     """``(n, 3)`` float32 base RGB in [0, 1] (per instance)."""
     ident: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
@@ -48,12 +48,22 @@ class Boxes:
         parts = [p for p in parts if len(p)]
         if not parts:
             return cls.empty()
-        return cls(*(np.concatenate([getattr(p, f) for p in parts]) for f in
-                     ("center", "size", "yaw", "name", "color", "ident")))
+        return cls(
+            *(
+                np.concatenate([getattr(p, f) for p in parts])
+                for f in ("center", "size", "yaw", "name", "color", "ident")
+            )
+        )
 
     def subset(self, index: np.ndarray) -> Boxes:
-        return Boxes(self.center[index], self.size[index], self.yaw[index], self.name[index], self.color[index],
-                     self.ident[index])
+        return Boxes(
+            self.center[index],
+            self.size[index],
+            self.yaw[index],
+            self.name[index],
+            self.color[index],
+            self.ident[index],
+        )
 
     def rotation(self) -> np.ndarray:
         """``(n, 3, 3)`` world_from_box rotations (box x = length axis, y = width axis, z up)."""
@@ -68,7 +78,9 @@ class Boxes:
 
     def corners(self) -> np.ndarray:
         """``(n, 8, 3)`` world corners."""
-        signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=np.float64)
+        signs = np.array(
+            [[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=np.float64
+        )
         local = signs[None] * self.half_extents()[:, None]  # n 8 3
         return np.einsum("nij,nkj->nki", self.rotation(), local) + self.center[:, None]
 

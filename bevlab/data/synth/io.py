@@ -1,4 +1,5 @@
-"""Atomic file writes: a temporary file in the same folder, then ``os.replace`` (no half file looks complete)."""
+"""Atomic file writes: a temporary file in the same folder, then ``os.replace`` (no half file looks
+complete)."""
 
 from __future__ import annotations
 

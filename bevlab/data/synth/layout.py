@@ -25,11 +25,16 @@ from bevlab.data.synth import polyline as pl
 from bevlab.data.synth.presets import SynthParams
 
 LOCATIONS: tuple[str, ...] = (
-    "singapore-onenorth", "singapore-hollandvillage", "singapore-queenstown", "boston-seaport",
+    "singapore-onenorth",
+    "singapore-hollandvillage",
+    "singapore-queenstown",
+    "boston-seaport",
 )
 """nuscenes-devkit's four map names (NuScenesMap asserts them)."""
 AV2_CITIES: dict[str, str] = {
-    "singapore-onenorth": "PIT", "singapore-hollandvillage": "WDC", "singapore-queenstown": "MIA",
+    "singapore-onenorth": "PIT",
+    "singapore-hollandvillage": "WDC",
+    "singapore-queenstown": "MIA",
     "boston-seaport": "ATX",
 }
 """Argoverse 2 city code used for each location's logs."""
@@ -39,7 +44,8 @@ ORIGIN_MARGIN = 200.0
 
 @dataclass
 class Road:
-    """A road between junctions ``nodes[0]`` and ``nodes[1]``; offsets are metres left of the a -> b centreline."""
+    """A road between junctions ``nodes[0]`` and ``nodes[1]``; offsets are metres left of the a -> b
+    centreline."""
 
     index: int
     nodes: tuple[int, int]
@@ -69,7 +75,8 @@ class Road:
         return self.lanes * self.lane_width + (self.parking_width if self.parking[1] else 0.0)
 
     def lane_offset(self, direction: int, k: int, left_hand: bool) -> float:
-        """Offset of lane ``k`` (0 = next to the centre line) of travel ``direction`` (+1: a -> b, -1: b -> a)."""
+        """Offset of lane ``k`` (0 = next to the centre line) of travel ``direction`` (+1: a -> b,
+        -1: b -> a)."""
         side = -1.0 if (direction > 0) != left_hand else 1.0
         return side * (k + 0.5) * self.lane_width
 
@@ -163,7 +170,10 @@ class Location:
     @property
     def canvas_edge(self) -> tuple[float, float]:
         """nuScenes map canvas size (metres): the town plus a margin."""
-        return (float(np.ceil(self.extent[2] + ORIGIN_MARGIN)), float(np.ceil(self.extent[3] + ORIGIN_MARGIN)))
+        return (
+            float(np.ceil(self.extent[2] + ORIGIN_MARGIN)),
+            float(np.ceil(self.extent[3] + ORIGIN_MARGIN)),
+        )
 
     def lane_pieces_from(self, node: int) -> list[int]:
         """Indices of lane pieces whose travel starts at junction ``node``."""
@@ -189,8 +199,22 @@ def _polygons(geom) -> list[Polygon]:
     return [g for g in getattr(geom, "geoms", [geom]) if isinstance(g, Polygon) and g.area > 1e-6]
 
 
+GRID = 0.001
+"""Map coordinates are snapped to this grid (m), so the written maps (3 decimals) equal the ground truth."""
+
+
+def snap(geom):
+    """``geom`` simplified by 1 cm and snapped to ``GRID`` (a Polygon stays a Polygon: its largest part)."""
+    out = shapely.set_precision(geom.simplify(0.01), GRID)
+    if isinstance(geom, Polygon) and not isinstance(out, Polygon):
+        out = max(_polygons(out), key=lambda p: p.area)
+    return out
+
+
 # ---------------------------------------------------------------------------------------------------- network
-def _lattice(params: SynthParams, rng: np.random.Generator) -> tuple[np.ndarray, list[tuple[int, int]], tuple]:
+def _lattice(
+    params: SynthParams, rng: np.random.Generator
+) -> tuple[np.ndarray, list[tuple[int, int]], tuple]:
     nx = int(rng.integers(params.blocks[0], params.blocks[1] + 1))
     ny = int(np.clip(nx + rng.integers(-1, 2), params.blocks[0], params.blocks[1]))
     lo, hi = params.block_size
@@ -237,7 +261,9 @@ def _connected(edges: set[tuple[int, int]], n: int) -> bool:
     return len(seen) == n
 
 
-def _roads(nodes: np.ndarray, edges: list[tuple[int, int]], rng: np.random.Generator, style: dict) -> list[Road]:
+def _roads(
+    nodes: np.ndarray, edges: list[tuple[int, int]], rng: np.random.Generator, style: dict
+) -> list[Road]:
     roads = []
     for i, (a, b) in enumerate(edges):
         p0, p2 = nodes[a], nodes[b]
@@ -250,11 +276,17 @@ def _roads(nodes: np.ndarray, edges: list[tuple[int, int]], rng: np.random.Gener
             line = np.stack([p0, p2])
         line = pl.resample(line, 0.5)
         lanes = 2 if rng.random() < style["p_two_lanes"] else 1
-        roads.append(Road(
-            index=i, nodes=(a, b), centerline=line, lanes=lanes, lane_width=float(rng.uniform(3.0, 3.6)),
-            parking=(bool(rng.random() < style["p_parking"]), bool(rng.random() < style["p_parking"])),
-            parking_width=float(rng.uniform(2.2, 2.6)),
-        ))
+        roads.append(
+            Road(
+                index=i,
+                nodes=(a, b),
+                centerline=line,
+                lanes=lanes,
+                lane_width=float(rng.uniform(3.0, 3.6)),
+                parking=(bool(rng.random() < style["p_parking"]), bool(rng.random() < style["p_parking"])),
+                parking_width=float(rng.uniform(2.2, 2.6)),
+            )
+        )
     return roads
 
 
@@ -276,7 +308,7 @@ def _junctions(nodes: np.ndarray, roads: list[Road], corner: float) -> list[Junc
             s0, s1 = (0.0, j.radius + 0.05) if end == 0 else (road.length - j.radius - 0.05, road.length)
             arms.append(pl.band(pl.substring(road.centerline, s0, s1), road.left_width, -road.right_width))
         merged = unary_union(arms).buffer(corner, join_style="round").buffer(-corner, join_style="round")
-        j.polygon = max(_polygons(merged), key=lambda p: p.area)
+        j.polygon = snap(max(_polygons(merged), key=lambda p: p.area))
     return junctions
 
 
@@ -292,7 +324,7 @@ def _lanes(roads: list[Road], left_hand: bool) -> list[LanePiece]:
                 left, right = pl.offset(seg, off + half), pl.offset(seg, off - half)
                 if direction < 0:  # travel b -> a: reverse, and the a->b left edge becomes the right edge
                     centre, left, right = centre[::-1], right[::-1], left[::-1]
-                poly = Polygon(np.concatenate([left, right[::-1]])).buffer(0)
+                poly = snap(Polygon(np.concatenate([left, right[::-1]])).buffer(0))
                 pieces.append(LanePiece(road.index, direction, k, centre, poly, left, right))
     return pieces
 
@@ -305,12 +337,21 @@ def _markings(roads: list[Road], style: dict) -> list[Marking]:
         out.append(Marking(seg, "road_divider", centre_paint, road.index))
         for k in range(1, road.lanes):
             for side in (1.0, -1.0):
-                out.append(Marking(pl.offset(seg, side * k * road.lane_width), "lane_divider", "dashed_white",
-                                   road.index))
+                out.append(
+                    Marking(
+                        pl.offset(seg, side * k * road.lane_width), "lane_divider", "dashed_white", road.index
+                    )
+                )
         for side, has in ((1.0, road.parking[0]), (-1.0, road.parking[1])):
             if has:
-                out.append(Marking(pl.offset(seg, side * road.lanes * road.lane_width), "lane_divider",
-                                   "solid_white", road.index))
+                out.append(
+                    Marking(
+                        pl.offset(seg, side * road.lanes * road.lane_width),
+                        "lane_divider",
+                        "solid_white",
+                        road.index,
+                    )
+                )
     return out
 
 
@@ -323,10 +364,13 @@ def _crossing_quad(road: Road, s0: float, s1: float) -> np.ndarray:
     t = t / np.linalg.norm(t)
     n = np.array([-t[1], t[0]])
     left, right = road.left_width, road.right_width
-    return np.array([pts[0] - right * n, pts[1] - right * n, pts[1] + left * n, pts[0] + left * n])
+    quad = np.array([pts[0] - right * n, pts[1] - right * n, pts[1] + left * n, pts[0] + left * n])
+    return np.round(quad / GRID) * GRID
 
 
-def _crossings(roads: list[Road], rng: np.random.Generator, style: dict) -> tuple[list[np.ndarray], list[int]]:
+def _crossings(
+    roads: list[Road], rng: np.random.Generator, style: dict
+) -> tuple[list[np.ndarray], list[int]]:
     quads, owners = [], []
     for road in roads:
         for end in (0, 1):
@@ -364,17 +408,25 @@ def _carparks(
         width, depth = rng.uniform(26, 46), rng.uniform(18, 32)
         d0 = edge + walk_width + 0.3
         origin = p[1] + d0 * n
-        corners = [origin - t * width / 2, origin + t * width / 2, origin + t * width / 2 + n * depth,
-                   origin - t * width / 2 + n * depth]
-        rect = orient(Polygon(corners))
+        corners = [
+            origin - t * width / 2,
+            origin + t * width / 2,
+            origin + t * width / 2 + n * depth,
+            origin - t * width / 2 + n * depth,
+        ]
+        rect = snap(orient(Polygon(corners)))
         if not free.contains(rect) or any(rect.distance(c.polygon) < 6 for c in carparks):
             continue
         carpark = Carpark(rect, origin, t, n, float(width), float(depth))
         _bays(carpark)
         carparks.append(carpark)
-        dw = [p[1] + (edge - 0.3) * n - 3.2 * t, p[1] + (edge - 0.3) * n + 3.2 * t, origin + 0.5 * n + 3.2 * t,
-              origin + 0.5 * n - 3.2 * t]
-        driveways.append(orient(Polygon(dw)))
+        dw = [
+            p[1] + (edge - 0.3) * n - 3.2 * t,
+            p[1] + (edge - 0.3) * n + 3.2 * t,
+            origin + 0.5 * n + 3.2 * t,
+            origin + 0.5 * n - 3.2 * t,
+        ]
+        driveways.append(snap(orient(Polygon(dw))))
     return carparks, driveways
 
 
@@ -438,7 +490,9 @@ def build_location(name: str, params: SynthParams, rng: np.random.Generator) -> 
     lanes = _lanes(roads, left_hand)
     segments: list[tuple[Polygon, bool, int]] = []
     for road in roads:
-        segments.append((pl.band(road.segment_line(), road.left_width, -road.right_width), False, road.index))
+        segments.append(
+            (snap(pl.band(road.segment_line(), road.left_width, -road.right_width)), False, road.index)
+        )
     for j in junctions:
         segments.append((j.polygon, True, j.node))
     roadway = unary_union([s[0] for s in segments])
@@ -449,25 +503,45 @@ def build_location(name: str, params: SynthParams, rng: np.random.Generator) -> 
     town = box(x0, y0, x1, y1)
     blocks = town.difference(walk_outer)
     n_blocks = len(_polygons(blocks))
-    carparks, driveways = _carparks(roads, blocks, walk_width, rng, int(round(style["carparks_per_block"] * n_blocks)))
-    drivable = unary_union([roadway, *[c.polygon for c in carparks], *driveways])
-    walkway = walk_outer.difference(drivable)
+    carparks, driveways = _carparks(
+        roads, blocks, walk_width, rng, int(round(style["carparks_per_block"] * n_blocks))
+    )
+    drivable = shapely.set_precision(unary_union([roadway, *[c.polygon for c in carparks], *driveways]), GRID)
+    walkway = _as_multi(shapely.set_precision(walk_outer.difference(drivable).simplify(0.01), GRID))
     crossings, crossing_roads = _crossings(roads, rng, style)
     loc = Location(
-        name=name, index=LOCATIONS.index(name), left_hand=left_hand, extent=(x0, y0, x1, y1), roads=roads,
-        junctions=junctions, lanes=lanes, segments=segments, crossings=crossings, crossing_roads=crossing_roads,
-        walkways=_polygons(walkway), carparks=carparks, driveways=driveways, markings=_markings(roads, style),
-        drivable=_as_multi(drivable), walk_width=walk_width, style=style,
+        name=name,
+        index=LOCATIONS.index(name),
+        left_hand=left_hand,
+        extent=(x0, y0, x1, y1),
+        roads=roads,
+        junctions=junctions,
+        lanes=lanes,
+        segments=segments,
+        crossings=crossings,
+        crossing_roads=crossing_roads,
+        walkways=list(walkway.geoms),
+        carparks=carparks,
+        driveways=driveways,
+        markings=_markings(roads, style),
+        drivable=_as_multi(drivable),
+        walk_width=walk_width,
+        style=style,
+    )
+    union = lambda parts: (
+        _as_multi(shapely.set_precision(unary_union(parts), GRID)) if parts else MultiPolygon()
     )
     loc.static = {
         "drivable_area": loc.drivable,
-        "ped_crossing": _as_multi(unary_union([Polygon(q) for q in crossings])) if crossings else MultiPolygon(),
-        "walkway": _as_multi(walkway),
-        "carpark": _as_multi(unary_union([c.polygon for c in carparks])) if carparks else MultiPolygon(),
-        "road_segment": _as_multi(roadway),
-        "lane": _as_multi(unary_union([lane.polygon for lane in lanes])),
+        "ped_crossing": union([Polygon(q) for q in crossings]),
+        "walkway": walkway,
+        "carpark": union([c.polygon for c in carparks]),
+        "road_segment": union([s[0] for s in segments]),
+        "lane": union([lane.polygon for lane in lanes]),
     }
-    building_blocks = blocks.difference(unary_union([c.polygon.buffer(1.5) for c in carparks])) if carparks else blocks
+    building_blocks = (
+        blocks.difference(unary_union([c.polygon.buffer(1.5) for c in carparks])) if carparks else blocks
+    )
     loc.occluders = place_occluders(loc, _polygons(building_blocks), rng)
     return loc
 
@@ -475,5 +549,7 @@ def build_location(name: str, params: SynthParams, rng: np.random.Generator) -> 
 def static_at(location: Location, points: np.ndarray) -> dict[str, np.ndarray]:
     """Class membership ``(n,)`` bool per static class of world points ``(n, 2)`` (exact, via shapely)."""
     x, y = points[:, 0], points[:, 1]
-    return {k: shapely.contains_xy(g, x, y) if not g.is_empty else np.zeros(len(points), bool)
-            for k, g in location.static.items()}
+    return {
+        k: shapely.contains_xy(g, x, y) if not g.is_empty else np.zeros(len(points), bool)
+        for k, g in location.static.items()
+    }

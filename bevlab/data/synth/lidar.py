@@ -61,7 +61,7 @@ def simulate(
     index = np.nonzero(near)[0]
     cand_boxes = boxes.subset(index)
     candidates = []
-    for foot, centre in zip(cand_boxes.footprints(), cand_boxes.center):
+    for foot, centre in zip(cand_boxes.footprints(), cand_boxes.center, strict=True):
         rel = foot - origin[:2]
         half_diag = np.linalg.norm(foot[0] - foot[2]) / 2
         if np.linalg.norm(centre[:2] - origin[:2]) <= half_diag + 0.5:

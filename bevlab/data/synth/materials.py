@@ -2,7 +2,8 @@
 
 Materials are painted in order: terrain, walkway, asphalt (road segments, driveways), car park surface, lane
 markings (dashed/solid white, double yellow), zebra stripes of the crossings, parking-bay lines. The raster's
-row index grows with world y; cell ``(i, j)`` covers ``[x0 + j r, x0 + (j + 1) r) x [y0 + i r, y0 + (i + 1) r)``.
+row index grows with world y; cell ``(i, j)`` covers
+``[x0 + j r, x0 + (j + 1) r) x [y0 + i r, y0 + (i + 1) r)``.
 """
 
 from __future__ import annotations
@@ -61,8 +62,15 @@ class _Canvas:
 
     def line(self, xy: np.ndarray, value: int, width: float) -> None:
         thickness = max(1, int(round(width / self.r)))
-        cv2.polylines(self.img, [self._pix(xy)], False, int(value), thickness=thickness, lineType=cv2.LINE_8,
-                      shift=_SHIFT)
+        cv2.polylines(
+            self.img,
+            [self._pix(xy)],
+            False,
+            int(value),
+            thickness=thickness,
+            lineType=cv2.LINE_8,
+            shift=_SHIFT,
+        )
 
 
 def _dashes(line: np.ndarray, on: float = 3.0, off: float = 5.0) -> list[np.ndarray]:

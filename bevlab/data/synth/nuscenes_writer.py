@@ -23,19 +23,48 @@ from bevlab.data.synth.sensors import matrix_to_quaternion, yaw_quaternion
 from bevlab.data.synth.world import VISIBILITY_BINS, World
 
 CAMERA, LIDAR = "CAM_FRONT", "LIDAR_TOP"
-TABLES = ("category", "attribute", "visibility", "instance", "sensor", "calibrated_sensor", "ego_pose", "log",
-          "scene", "sample", "sample_data", "sample_annotation", "map")
+TABLES = (
+    "category",
+    "attribute",
+    "visibility",
+    "instance",
+    "sensor",
+    "calibrated_sensor",
+    "ego_pose",
+    "log",
+    "scene",
+    "sample",
+    "sample_data",
+    "sample_annotation",
+    "map",
+)
 FIRST_TIMESTAMP_US = 1_600_000_000_000_000
 """Scene ``i`` starts ``i`` hours after this (microseconds)."""
 _STEP_US = 100_000
 
 NUSCENES_CATEGORIES = (
-    "human.pedestrian.adult", "human.pedestrian.child", "human.pedestrian.wheelchair",
-    "human.pedestrian.stroller", "human.pedestrian.personal_mobility", "human.pedestrian.police_officer",
-    "human.pedestrian.construction_worker", "animal", "vehicle.car", "vehicle.motorcycle", "vehicle.bicycle",
-    "vehicle.bus.bendy", "vehicle.bus.rigid", "vehicle.truck", "vehicle.construction",
-    "vehicle.emergency.ambulance", "vehicle.emergency.police", "vehicle.trailer", "movable_object.barrier",
-    "movable_object.trafficcone", "movable_object.pushable_pullable", "movable_object.debris",
+    "human.pedestrian.adult",
+    "human.pedestrian.child",
+    "human.pedestrian.wheelchair",
+    "human.pedestrian.stroller",
+    "human.pedestrian.personal_mobility",
+    "human.pedestrian.police_officer",
+    "human.pedestrian.construction_worker",
+    "animal",
+    "vehicle.car",
+    "vehicle.motorcycle",
+    "vehicle.bicycle",
+    "vehicle.bus.bendy",
+    "vehicle.bus.rigid",
+    "vehicle.truck",
+    "vehicle.construction",
+    "vehicle.emergency.ambulance",
+    "vehicle.emergency.police",
+    "vehicle.trailer",
+    "movable_object.barrier",
+    "movable_object.trafficcone",
+    "movable_object.pushable_pullable",
+    "movable_object.debris",
     "static_object.bicycle_rack",
 )
 """The 23 nuScenes categories (the synthetic world uses a subset)."""
@@ -50,16 +79,34 @@ def _fixed_token(*keys: object) -> str:
 def static_tables() -> dict[str, list[dict]]:
     """The seed-independent tables: category, attribute, visibility, sensor."""
     return {
-        "category": [{"token": _fixed_token("category", n), "name": n,
-                      "description": f"Synthetic {n.split('.')[-1].replace('_', ' ')} (bevlab synthetic world)."}
-                     for n in NUSCENES_CATEGORIES],
-        "attribute": [{"token": _fixed_token("attribute", n), "name": n,
-                       "description": f"{n.replace('.', ': ').replace('_', ' ')}."} for n in ATTRIBUTES],
-        "visibility": [{"token": str(i + 1), "level": lvl,
-                        "description": f"visible fraction of the object in the camera in {lvl[1:]} %"}
-                       for i, lvl in enumerate(VISIBILITY_LEVELS)],
-        "sensor": [{"token": _fixed_token("sensor", CAMERA), "channel": CAMERA, "modality": "camera"},
-                   {"token": _fixed_token("sensor", LIDAR), "channel": LIDAR, "modality": "lidar"}],
+        "category": [
+            {
+                "token": _fixed_token("category", n),
+                "name": n,
+                "description": f"Synthetic {n.split('.')[-1].replace('_', ' ')} (bevlab synthetic world).",
+            }
+            for n in NUSCENES_CATEGORIES
+        ],
+        "attribute": [
+            {
+                "token": _fixed_token("attribute", n),
+                "name": n,
+                "description": f"{n.replace('.', ': ').replace('_', ' ')}.",
+            }
+            for n in ATTRIBUTES
+        ],
+        "visibility": [
+            {
+                "token": str(i + 1),
+                "level": lvl,
+                "description": f"visible fraction of the object in the camera in {lvl[1:]} %",
+            }
+            for i, lvl in enumerate(VISIBILITY_LEVELS)
+        ],
+        "sensor": [
+            {"token": _fixed_token("sensor", CAMERA), "channel": CAMERA, "modality": "camera"},
+            {"token": _fixed_token("sensor", LIDAR), "channel": LIDAR, "modality": "lidar"},
+        ],
     }
 
 
@@ -72,20 +119,41 @@ def map_token(world: World, location: str) -> str:
 
 
 def map_table(world: World) -> list[dict]:
-    return [{"category": "semantic_prior", "token": map_token(world, loc),
-             "filename": f"maps/{map_token(world, loc)}.png",
-             "log_tokens": [log_token(world, s.index) for s in world.scenes if s.location == loc]}
-            for loc in world.locations_used]
+    return [
+        {
+            "category": "semantic_prior",
+            "token": map_token(world, loc),
+            "filename": f"maps/{map_token(world, loc)}.png",
+            "log_tokens": [log_token(world, s.index) for s in world.scenes if s.location == loc],
+        }
+        for loc in world.locations_used
+    ]
 
 
 # --------------------------------------------------------------------------------------------------- maps
 class _MapBuilder:
     def __init__(self, seed: int, location: str):
         self.seed, self.location = seed, location
-        self.layers: dict[str, list] = {k: [] for k in (
-            "polygon", "line", "node", "drivable_area", "road_segment", "road_block", "lane", "ped_crossing",
-            "walkway", "stop_line", "carpark_area", "road_divider", "lane_divider", "traffic_light",
-            "lane_connector")}
+        self.layers: dict[str, list] = {
+            k: []
+            for k in (
+                "polygon",
+                "line",
+                "node",
+                "drivable_area",
+                "road_segment",
+                "road_block",
+                "lane",
+                "ped_crossing",
+                "walkway",
+                "stop_line",
+                "carpark_area",
+                "road_divider",
+                "lane_divider",
+                "traffic_light",
+                "lane_connector",
+            )
+        }
 
     def tok(self, *keys: object) -> str:
         return token(self.seed, "map", self.location, *keys)
@@ -100,11 +168,20 @@ class _MapBuilder:
 
     def polygon(self, poly: Polygon, key: tuple) -> str:
         t = self.tok(*key, "polygon")
-        holes = [{"token": self.tok(*key, "hole", h), "node_tokens": self.nodes(np.asarray(r.coords)[:-1],
-                                                                                   (*key, "hole", h))}
-                 for h, r in enumerate(poly.interiors)]
-        self.layers["polygon"].append({"token": t, "exterior_node_tokens": self.nodes(
-            np.asarray(poly.exterior.coords)[:-1], (*key, "exterior")), "holes": holes})
+        holes = [
+            {
+                "token": self.tok(*key, "hole", h),
+                "node_tokens": self.nodes(np.asarray(r.coords)[:-1], (*key, "hole", h)),
+            }
+            for h, r in enumerate(poly.interiors)
+        ]
+        self.layers["polygon"].append(
+            {
+                "token": t,
+                "exterior_node_tokens": self.nodes(np.asarray(poly.exterior.coords)[:-1], (*key, "exterior")),
+                "holes": holes,
+            }
+        )
         return t
 
     def line(self, coords: np.ndarray, key: tuple) -> tuple[str, list[str]]:
@@ -127,47 +204,87 @@ def map_expansion(location: Location, seed: int) -> dict:
     drivable = []
     for i, part in enumerate(location.drivable.geoms):
         t = mb.tok("drivable_area", i)
-        mb.layers["drivable_area"].append({"token": t, "polygon_tokens": [mb.polygon(part, ("drivable_area", i))]})
+        mb.layers["drivable_area"].append(
+            {"token": t, "polygon_tokens": [mb.polygon(part, ("drivable_area", i))]}
+        )
         drivable.append((part, t))
     segments = []
     for i, (poly, is_junction, _) in enumerate(location.segments):
         t = mb.tok("road_segment", i)
-        mb.layers["road_segment"].append({
-            "token": t, "polygon_token": mb.polygon(poly, ("road_segment", i)), "is_intersection": bool(is_junction),
-            "drivable_area_token": _owner(poly.representative_point(), drivable)})
+        mb.layers["road_segment"].append(
+            {
+                "token": t,
+                "polygon_token": mb.polygon(poly, ("road_segment", i)),
+                "is_intersection": bool(is_junction),
+                "drivable_area_token": _owner(poly.representative_point(), drivable),
+            }
+        )
         segments.append((poly, t))
     for i, lane in enumerate(location.lanes):
         t = mb.tok("lane", i)
         from_edge, _ = mb.line(np.stack([lane.left_boundary[0], lane.right_boundary[0]]), ("lane", i, "from"))
         to_edge, _ = mb.line(np.stack([lane.left_boundary[-1], lane.right_boundary[-1]]), ("lane", i, "to"))
-        mb.layers["lane"].append({
-            "token": t, "polygon_token": mb.polygon(lane.polygon, ("lane", i)), "lane_type": "CAR",
-            "from_edge_line_token": from_edge, "to_edge_line_token": to_edge,
-            "left_lane_divider_segments": [], "right_lane_divider_segments": []})
+        mb.layers["lane"].append(
+            {
+                "token": t,
+                "polygon_token": mb.polygon(lane.polygon, ("lane", i)),
+                "lane_type": "CAR",
+                "from_edge_line_token": from_edge,
+                "to_edge_line_token": to_edge,
+                "left_lane_divider_segments": [],
+                "right_lane_divider_segments": [],
+            }
+        )
     for i, quad in enumerate(location.crossings):
         poly = Polygon(quad)
-        mb.layers["ped_crossing"].append({
-            "token": mb.tok("ped_crossing", i), "polygon_token": mb.polygon(poly, ("ped_crossing", i)),
-            "road_segment_token": _owner(Point(quad.mean(0)), segments)})
+        mb.layers["ped_crossing"].append(
+            {
+                "token": mb.tok("ped_crossing", i),
+                "polygon_token": mb.polygon(poly, ("ped_crossing", i)),
+                "road_segment_token": _owner(Point(quad.mean(0)), segments),
+            }
+        )
     for i, poly in enumerate(location.walkways):
-        mb.layers["walkway"].append({"token": mb.tok("walkway", i), "polygon_token": mb.polygon(poly, ("walkway", i))})
+        mb.layers["walkway"].append(
+            {"token": mb.tok("walkway", i), "polygon_token": mb.polygon(poly, ("walkway", i))}
+        )
     for i, cp in enumerate(location.carparks):
-        mb.layers["carpark_area"].append({
-            "token": mb.tok("carpark_area", i), "polygon_token": mb.polygon(cp.polygon, ("carpark_area", i)),
-            "orientation": float(np.arctan2(cp.along[1], cp.along[0])), "road_block_token": ""})
+        mb.layers["carpark_area"].append(
+            {
+                "token": mb.tok("carpark_area", i),
+                "polygon_token": mb.polygon(cp.polygon, ("carpark_area", i)),
+                "orientation": float(np.arctan2(cp.along[1], cp.along[0])),
+                "road_block_token": "",
+            }
+        )
     for i, m in enumerate(location.markings):
-        line_t, nodes = mb.line(m.line[:: max(1, len(m.line) // 40)] if len(m.line) > 80 else m.line,
-                                ("marking", i))
+        line_t, nodes = mb.line(
+            m.line[:: max(1, len(m.line) // 40)] if len(m.line) > 80 else m.line, ("marking", i)
+        )
         if m.kind == "road_divider":
-            mb.layers["road_divider"].append({"token": mb.tok("road_divider", i), "line_token": line_t,
-                                              "road_segment_token": _owner(Point(m.line[len(m.line) // 2]), segments)})
+            mb.layers["road_divider"].append(
+                {
+                    "token": mb.tok("road_divider", i),
+                    "line_token": line_t,
+                    "road_segment_token": _owner(Point(m.line[len(m.line) // 2]), segments),
+                }
+            )
         else:
             kind = "DASHED_WHITE" if m.paint == "dashed_white" else "SOLID_WHITE"
-            mb.layers["lane_divider"].append({"token": mb.tok("lane_divider", i), "line_token": line_t,
-                                              "lane_divider_segments": [{"node_token": n, "segment_type": kind}
-                                                                        for n in nodes]})
-    out = {"version": "1.3", **mb.layers, "canvas_edge": list(location.canvas_edge), "arcline_path_3": {},
-           "connectivity": {}}
+            mb.layers["lane_divider"].append(
+                {
+                    "token": mb.tok("lane_divider", i),
+                    "line_token": line_t,
+                    "lane_divider_segments": [{"node_token": n, "segment_type": kind} for n in nodes],
+                }
+            )
+    out = {
+        "version": "1.3",
+        **mb.layers,
+        "canvas_edge": list(location.canvas_edge),
+        "arcline_path_3": {},
+        "connectivity": {},
+    }
     return out
 
 
@@ -189,8 +306,10 @@ def semantic_prior(location: Location, px_per_m: int = 10) -> np.ndarray:
     img = np.zeros((h, w), np.uint8)
     for part in location.drivable.geoms:
         rings = [np.asarray(part.exterior.coords)] + [np.asarray(r.coords) for r in part.interiors]
-        pix = [np.round(np.stack([c[:, 0] * px_per_m, h - c[:, 1] * px_per_m], 1) * 8).astype(np.int32)
-               for c in rings]
+        pix = [
+            np.round(np.stack([c[:, 0] * px_per_m, h - c[:, 1] * px_per_m], 1) * 8).astype(np.int32)
+            for c in rings
+        ]
         cv2.fillPoly(img, pix, 255, lineType=cv2.LINE_8, shift=3)
     return img
 
@@ -208,73 +327,145 @@ def write_scene(world: World, index: int, root: Path) -> dict[str, list[dict]]:
     rig = world.rig("nuscenes", index)
     logfile = f"bevsynth-{seed}-{plan.name}"
     t0 = FIRST_TIMESTAMP_US + index * 3_600_000_000
-    rows: dict[str, list[dict]] = {k: [] for k in ("log", "scene", "sample", "sample_data", "ego_pose",
-                                                   "calibrated_sensor", "instance", "sample_annotation")}
+    rows: dict[str, list[dict]] = {
+        k: []
+        for k in (
+            "log",
+            "scene",
+            "sample",
+            "sample_data",
+            "ego_pose",
+            "calibrated_sensor",
+            "instance",
+            "sample_annotation",
+        )
+    }
     log_t = log_token(world, index)
-    rows["log"].append({"token": log_t, "logfile": logfile, "vehicle": "bevsynth", "location": plan.location,
-                        "date_captured": datetime.fromtimestamp(t0 / 1e6, timezone.utc).strftime("%Y-%m-%d")})
+    rows["log"].append(
+        {
+            "token": log_t,
+            "logfile": logfile,
+            "vehicle": "bevsynth",
+            "location": plan.location,
+            "date_captured": datetime.fromtimestamp(t0 / 1e6, timezone.utc).strftime("%Y-%m-%d"),
+        }
+    )
     cs = {}
     for channel, ego_from in ((CAMERA, rig.ego_from_cam), (LIDAR, rig.ego_from_lidar)):
         cs[channel] = token(seed, "calibrated_sensor", index, channel)
-        rows["calibrated_sensor"].append({
-            "token": cs[channel], "sensor_token": _fixed_token("sensor", channel),
-            "translation": ego_from[:3, 3].tolist(), "rotation": matrix_to_quaternion(ego_from[:3, :3]).tolist(),
-            "camera_intrinsic": rig.intrinsics.tolist() if channel == CAMERA else []})
+        rows["calibrated_sensor"].append(
+            {
+                "token": cs[channel],
+                "sensor_token": _fixed_token("sensor", channel),
+                "translation": ego_from[:3, 3].tolist(),
+                "rotation": matrix_to_quaternion(ego_from[:3, :3]).tolist(),
+                "camera_intrinsic": rig.intrinsics.tolist() if channel == CAMERA else [],
+            }
+        )
     steps = scene.keyframe_steps
     sample_t = [token(seed, "sample", index, k) for k in range(len(steps))]
-    sd_t = {ch: [token(seed, "sample_data", index, ch, k) for k in range(len(steps))] for ch in (CAMERA, LIDAR)}
+    sd_t = {
+        ch: [token(seed, "sample_data", index, ch, k) for k in range(len(steps))] for ch in (CAMERA, LIDAR)
+    }
     ann_by_track: dict[int, list[dict]] = {}
     for k, step in enumerate(steps):
         ts = t0 + step * _STEP_US
-        rows["sample"].append({"token": sample_t[k], "timestamp": ts, "prev": sample_t[k - 1] if k else "",
-                               "next": sample_t[k + 1] if k + 1 < len(steps) else "",
-                               "scene_token": token(seed, "scene", index)})
+        rows["sample"].append(
+            {
+                "token": sample_t[k],
+                "timestamp": ts,
+                "prev": sample_t[k - 1] if k else "",
+                "next": sample_t[k + 1] if k + 1 < len(steps) else "",
+                "scene_token": token(seed, "scene", index),
+            }
+        )
         obs = world.observe(scene, step, rig, "nuscenes")
-        files = {CAMERA: f"samples/{CAMERA}/{logfile}__{CAMERA}__{ts}.jpg",
-                 LIDAR: f"samples/{LIDAR}/{logfile}__{LIDAR}__{ts}.pcd.bin"}
+        files = {
+            CAMERA: f"samples/{CAMERA}/{logfile}__{CAMERA}__{ts}.jpg",
+            LIDAR: f"samples/{LIDAR}/{logfile}__{LIDAR}__{ts}.pcd.bin",
+        }
         write_bytes(root / files[CAMERA], encode_image(obs.image, ".jpg"))
-        cloud = np.concatenate([obs.sweep.points_sensor, obs.sweep.intensity[:, None], obs.sweep.ring[:, None]], 1)
+        cloud = np.concatenate(
+            [obs.sweep.points_sensor, obs.sweep.intensity[:, None], obs.sweep.ring[:, None]], 1
+        )
         write_bytes(root / files[LIDAR], cloud.astype(np.float32).tobytes())
         pose = scene.world_from_ego(step)
         for ch in (CAMERA, LIDAR):
-            rows["ego_pose"].append({"token": sd_t[ch][k], "timestamp": ts, "translation": pose[:3, 3].tolist(),
-                                     "rotation": yaw_quaternion(scene.ego_yaw[step]).tolist()})
+            rows["ego_pose"].append(
+                {
+                    "token": sd_t[ch][k],
+                    "timestamp": ts,
+                    "translation": pose[:3, 3].tolist(),
+                    "rotation": yaw_quaternion(scene.ego_yaw[step]).tolist(),
+                }
+            )
             h, w = rig.image_size if ch == CAMERA else (0, 0)
-            rows["sample_data"].append({
-                "token": sd_t[ch][k], "sample_token": sample_t[k], "ego_pose_token": sd_t[ch][k],
-                "calibrated_sensor_token": cs[ch], "timestamp": ts, "fileformat": "jpg" if ch == CAMERA else "pcd",
-                "is_key_frame": True, "height": h, "width": w, "filename": files[ch],
-                "prev": sd_t[ch][k - 1] if k else "", "next": sd_t[ch][k + 1] if k + 1 < len(steps) else ""})
+            rows["sample_data"].append(
+                {
+                    "token": sd_t[ch][k],
+                    "sample_token": sample_t[k],
+                    "ego_pose_token": sd_t[ch][k],
+                    "calibrated_sensor_token": cs[ch],
+                    "timestamp": ts,
+                    "fileformat": "jpg" if ch == CAMERA else "pcd",
+                    "is_key_frame": True,
+                    "height": h,
+                    "width": w,
+                    "filename": files[ch],
+                    "prev": sd_t[ch][k - 1] if k else "",
+                    "next": sd_t[ch][k + 1] if k + 1 < len(steps) else "",
+                }
+            )
         for i in scene.annotated(step):
             track = scene.tracks[i]
             rows_i = ann_by_track.setdefault(int(i), [])
             cat = CATEGORIES[track.category]
             h = track.size[2]
-            rows_i.append({
-                "token": token(seed, "sample_annotation", index, int(i), k), "sample_token": sample_t[k],
-                "instance_token": token(seed, "instance", index, int(i)),
-                "visibility_token": _visibility_token(obs.visibility.get(int(i), 0.0)),
-                "attribute_tokens": [_fixed_token("attribute", track.attribute)] if track.attribute else [],
-                "translation": [float(track.xy[step, 0]), float(track.xy[step, 1]), float(h / 2)],
-                "size": [float(v) for v in track.size],
-                "rotation": yaw_quaternion(track.yaw[step]).tolist(),
-                "prev": "", "next": "", "num_lidar_pts": int(obs.lidar_points_per_track.get(int(i), 0)),
-                "num_radar_pts": 0,
-            })
+            rows_i.append(
+                {
+                    "token": token(seed, "sample_annotation", index, int(i), k),
+                    "sample_token": sample_t[k],
+                    "instance_token": token(seed, "instance", index, int(i)),
+                    "visibility_token": _visibility_token(obs.visibility.get(int(i), 0.0)),
+                    "attribute_tokens": [_fixed_token("attribute", track.attribute)]
+                    if track.attribute
+                    else [],
+                    "translation": [float(track.xy[step, 0]), float(track.xy[step, 1]), float(h / 2)],
+                    "size": [float(v) for v in track.size],
+                    "rotation": yaw_quaternion(track.yaw[step]).tolist(),
+                    "prev": "",
+                    "next": "",
+                    "num_lidar_pts": int(obs.lidar_points_per_track.get(int(i), 0)),
+                    "num_radar_pts": 0,
+                }
+            )
             assert cat.name == track.category
     for i, anns in sorted(ann_by_track.items()):
-        for a, b in zip(anns[:-1], anns[1:]):
+        for a, b in zip(anns[:-1], anns[1:], strict=True):
             a["next"], b["prev"] = b["token"], a["token"]
         rows["sample_annotation"] += anns
-        rows["instance"].append({
-            "token": token(seed, "instance", index, i),
-            "category_token": _fixed_token("category", scene.tracks[i].category), "nbr_annotations": len(anns),
-            "first_annotation_token": anns[0]["token"], "last_annotation_token": anns[-1]["token"]})
+        rows["instance"].append(
+            {
+                "token": token(seed, "instance", index, i),
+                "category_token": _fixed_token("category", scene.tracks[i].category),
+                "nbr_annotations": len(anns),
+                "first_annotation_token": anns[0]["token"],
+                "last_annotation_token": anns[-1]["token"],
+            }
+        )
     rows["sample_annotation"].sort(key=lambda r: (sample_t.index(r["sample_token"]), r["token"]))
-    rows["scene"].append({
-        "token": token(seed, "scene", index), "log_token": log_t, "nbr_samples": len(steps),
-        "first_sample_token": sample_t[0], "last_sample_token": sample_t[-1], "name": plan.name,
-        "description": f"bevlab synthetic world, seed {seed}, {plan.location}, {len(scene.tracks)} objects"})
+    rows["scene"].append(
+        {
+            "token": token(seed, "scene", index),
+            "log_token": log_t,
+            "nbr_samples": len(steps),
+            "first_sample_token": sample_t[0],
+            "last_sample_token": sample_t[-1],
+            "name": plan.name,
+            "description": f"bevlab synthetic world, seed {seed}, {plan.location}, "
+            f"{len(scene.tracks)} objects",
+        }
+    )
     return rows
 
 

@@ -32,42 +32,83 @@ class Category:
     palette: str
 
 
-CATEGORIES: dict[str, Category] = {c.name: c for c in (
-    Category("vehicle.car", (1.95, 4.62, 1.72), "REGULAR_VEHICLE", "car"),
-    Category("vehicle.truck", (2.5, 6.9, 2.85), "BOX_TRUCK", "truck"),
-    Category("vehicle.bus.rigid", (2.95, 11.2, 3.5), "BUS", "bus"),
-    Category("vehicle.trailer", (2.9, 11.5, 3.8), "VEHICULAR_TRAILER", "truck"),
-    Category("vehicle.construction", (2.8, 6.4, 3.2), "LARGE_VEHICLE", "construction"),
-    Category("human.pedestrian.adult", (0.67, 0.73, 1.76), "PEDESTRIAN", "clothes"),
-    Category("vehicle.motorcycle", (0.77, 2.11, 1.47), "MOTORCYCLE", "car"),
-    Category("vehicle.bicycle", (0.6, 1.7, 1.28), "BICYCLE", "clothes"),
-    Category("movable_object.trafficcone", (0.41, 0.41, 1.07), "CONSTRUCTION_CONE", "cone"),
-    Category("movable_object.barrier", (2.5, 0.5, 0.98), "CONSTRUCTION_BARREL", "barrier"),
-    # not mapped to a detection class: the ignore bit
-    Category("vehicle.emergency.police", (2.0, 4.9, 1.6), "REGULAR_VEHICLE", "police"),
-    Category("vehicle.emergency.ambulance", (2.3, 6.2, 2.6), "LARGE_VEHICLE", "police"),
-    Category("human.pedestrian.stroller", (0.6, 0.95, 1.1), "STROLLER", "clothes"),
-    Category("human.pedestrian.wheelchair", (0.7, 1.1, 1.3), "WHEELCHAIR", "clothes"),
-    Category("human.pedestrian.personal_mobility", (0.6, 1.2, 1.7), "WHEELED_RIDER", "clothes"),
-    Category("animal", (0.35, 0.85, 0.6), "DOG", "animal"),
-)}
+CATEGORIES: dict[str, Category] = {
+    c.name: c
+    for c in (
+        Category("vehicle.car", (1.95, 4.62, 1.72), "REGULAR_VEHICLE", "car"),
+        Category("vehicle.truck", (2.5, 6.9, 2.85), "BOX_TRUCK", "truck"),
+        Category("vehicle.bus.rigid", (2.95, 11.2, 3.5), "BUS", "bus"),
+        Category("vehicle.trailer", (2.9, 11.5, 3.8), "VEHICULAR_TRAILER", "truck"),
+        Category("vehicle.construction", (2.8, 6.4, 3.2), "LARGE_VEHICLE", "construction"),
+        Category("human.pedestrian.adult", (0.67, 0.73, 1.76), "PEDESTRIAN", "clothes"),
+        Category("vehicle.motorcycle", (0.77, 2.11, 1.47), "MOTORCYCLE", "car"),
+        Category("vehicle.bicycle", (0.6, 1.7, 1.28), "BICYCLE", "clothes"),
+        Category("movable_object.trafficcone", (0.41, 0.41, 1.07), "CONSTRUCTION_CONE", "cone"),
+        Category("movable_object.barrier", (2.5, 0.5, 0.98), "CONSTRUCTION_BARREL", "barrier"),
+        # not mapped to a detection class: the ignore bit
+        Category("vehicle.emergency.police", (2.0, 4.9, 1.6), "REGULAR_VEHICLE", "police"),
+        Category("vehicle.emergency.ambulance", (2.3, 6.2, 2.6), "LARGE_VEHICLE", "police"),
+        Category("human.pedestrian.stroller", (0.6, 0.95, 1.1), "STROLLER", "clothes"),
+        Category("human.pedestrian.wheelchair", (0.7, 1.1, 1.3), "WHEELCHAIR", "clothes"),
+        Category("human.pedestrian.personal_mobility", (0.6, 1.2, 1.7), "WHEELED_RIDER", "clothes"),
+        Category("animal", (0.35, 0.85, 0.6), "DOG", "animal"),
+    )
+}
 
 _PALETTES = {
-    "car": [[0.92, 0.92, 0.92], [0.08, 0.08, 0.09], [0.62, 0.63, 0.66], [0.38, 0.39, 0.41], [0.66, 0.08, 0.07],
-            [0.10, 0.20, 0.50], [0.05, 0.12, 0.30], [0.12, 0.32, 0.16], [0.93, 0.75, 0.10], [0.72, 0.64, 0.50]],
-    "truck": [[0.90, 0.90, 0.88], [0.80, 0.20, 0.12], [0.15, 0.30, 0.60], [0.55, 0.55, 0.55], [0.20, 0.45, 0.25]],
-    "bus": [[0.80, 0.12, 0.10], [0.10, 0.50, 0.25], [0.92, 0.92, 0.90], [0.15, 0.35, 0.70], [0.95, 0.70, 0.10]],
+    "car": [
+        [0.92, 0.92, 0.92],
+        [0.08, 0.08, 0.09],
+        [0.62, 0.63, 0.66],
+        [0.38, 0.39, 0.41],
+        [0.66, 0.08, 0.07],
+        [0.10, 0.20, 0.50],
+        [0.05, 0.12, 0.30],
+        [0.12, 0.32, 0.16],
+        [0.93, 0.75, 0.10],
+        [0.72, 0.64, 0.50],
+    ],
+    "truck": [
+        [0.90, 0.90, 0.88],
+        [0.80, 0.20, 0.12],
+        [0.15, 0.30, 0.60],
+        [0.55, 0.55, 0.55],
+        [0.20, 0.45, 0.25],
+    ],
+    "bus": [
+        [0.80, 0.12, 0.10],
+        [0.10, 0.50, 0.25],
+        [0.92, 0.92, 0.90],
+        [0.15, 0.35, 0.70],
+        [0.95, 0.70, 0.10],
+    ],
     "construction": [[0.95, 0.70, 0.05], [0.95, 0.45, 0.05], [0.85, 0.80, 0.20]],
-    "clothes": [[0.15, 0.15, 0.18], [0.70, 0.10, 0.10], [0.20, 0.30, 0.65], [0.85, 0.85, 0.85], [0.30, 0.50, 0.25],
-                [0.60, 0.45, 0.30], [0.90, 0.60, 0.15], [0.55, 0.25, 0.55]],
+    "clothes": [
+        [0.15, 0.15, 0.18],
+        [0.70, 0.10, 0.10],
+        [0.20, 0.30, 0.65],
+        [0.85, 0.85, 0.85],
+        [0.30, 0.50, 0.25],
+        [0.60, 0.45, 0.30],
+        [0.90, 0.60, 0.15],
+        [0.55, 0.25, 0.55],
+    ],
     "cone": [[1.0, 0.42, 0.05]],
     "barrier": [[0.95, 0.35, 0.05], [0.85, 0.85, 0.82], [0.60, 0.60, 0.58]],
     "police": [[0.95, 0.95, 0.97], [0.10, 0.15, 0.45]],
     "animal": [[0.45, 0.30, 0.15], [0.15, 0.12, 0.10], [0.85, 0.75, 0.55]],
 }
 
-ATTRIBUTES = ("vehicle.moving", "vehicle.stopped", "vehicle.parked", "cycle.with_rider", "cycle.without_rider",
-              "pedestrian.sitting_lying_down", "pedestrian.standing", "pedestrian.moving")
+ATTRIBUTES = (
+    "vehicle.moving",
+    "vehicle.stopped",
+    "vehicle.parked",
+    "cycle.with_rider",
+    "cycle.without_rider",
+    "pedestrian.sitting_lying_down",
+    "pedestrian.standing",
+    "pedestrian.moving",
+)
 """nuScenes attribute names (the attribute table)."""
 
 
@@ -99,8 +140,11 @@ def tracks_to_boxes(tracks: list[Track], step: int) -> Boxes:
     size = np.array([t.size for t in tracks])
     xy = np.array([t.xy[step] for t in tracks])
     return Boxes(
-        center=np.concatenate([xy, size[:, 2:3] / 2], 1), size=size, yaw=np.array([t.yaw[step] for t in tracks]),
-        name=np.array([t.category for t in tracks]), color=np.array([t.color for t in tracks]),
+        center=np.concatenate([xy, size[:, 2:3] / 2], 1),
+        size=size,
+        yaw=np.array([t.yaw[step] for t in tracks]),
+        name=np.array([t.category for t in tracks]),
+        color=np.array([t.color for t in tracks]),
         ident=np.arange(len(tracks)),
     )
 
@@ -112,8 +156,9 @@ class _Population:
         self.loc, self.rng, self.times, self.density = location, rng, times, density
         self.tracks: list[Track] = []
 
-    def new(self, category: str, xy: np.ndarray, yaw: np.ndarray, attribute: str | None,
-            size_jitter: float = 0.06) -> Track:
+    def new(
+        self, category: str, xy: np.ndarray, yaw: np.ndarray, attribute: str | None, size_jitter: float = 0.06
+    ) -> Track:
         cat = CATEGORIES[category]
         size = np.array(cat.size) * self.rng.normal(1.0, size_jitter, 3).clip(0.85, 1.15)
         palette = np.array(_PALETTES[cat.palette])
@@ -144,9 +189,16 @@ def _parked_on_strips(pop: _Population, roi, blocked) -> None:
             heading_flip = (side > 0) != loc.left_hand  # cars face the travel direction of their side
             pos = road.s_start + pop.rng.uniform(1, 6)
             while pos < road.s_end - 3:
-                cat = pop.category({"vehicle.car": 88, "vehicle.truck": 4, "vehicle.emergency.police": 3,
-                                    "vehicle.motorcycle": 3, "vehicle.emergency.ambulance": 1,
-                                    "vehicle.trailer": 1})
+                cat = pop.category(
+                    {
+                        "vehicle.car": 88,
+                        "vehicle.truck": 4,
+                        "vehicle.emergency.police": 3,
+                        "vehicle.motorcycle": 3,
+                        "vehicle.emergency.ambulance": 1,
+                        "vehicle.trailer": 1,
+                    }
+                )
                 length = CATEGORIES[cat].size[1]
                 centre_s = pos + length / 2
                 p = pl.at(road.centerline, np.array([centre_s - 0.5, centre_s + 0.5]), s)
@@ -154,9 +206,17 @@ def _parked_on_strips(pop: _Population, roi, blocked) -> None:
                 xy = p.mean(0) + offset * np.array([-t[1], t[0]])
                 yaw = np.arctan2(t[1], t[0]) + (np.pi if heading_flip else 0.0)
                 pt = shapely.points(xy)
-                if (pop.rng.random() < min(0.9, 0.6 * pop.density) and roi.contains(pt)
-                        and not blocked.contains(pt)):
-                    pop.new(cat, xy, yaw, "vehicle.parked" if cat != "vehicle.motorcycle" else "cycle.without_rider")
+                if (
+                    pop.rng.random() < min(0.9, 0.6 * pop.density)
+                    and roi.contains(pt)
+                    and not blocked.contains(pt)
+                ):
+                    pop.new(
+                        cat,
+                        xy,
+                        yaw,
+                        "vehicle.parked" if cat != "vehicle.motorcycle" else "cycle.without_rider",
+                    )
                 pos += length + pop.rng.uniform(0.8, 4.0)
 
 
@@ -170,8 +230,12 @@ def _parked_in_carparks(pop: _Population, roi) -> None:
             if pop.rng.random() < occupancy * min(1.0, pop.density):
                 cat = pop.category({"vehicle.car": 92, "vehicle.emergency.police": 3, "vehicle.truck": 5})
                 jitter = pop.rng.normal(0, 0.15, 2)
-                pop.new(cat, c + jitter, base_yaw + (np.pi if pop.rng.random() < 0.3 else 0) + pop.rng.normal(0, 0.03),
-                        "vehicle.parked")
+                pop.new(
+                    cat,
+                    c + jitter,
+                    base_yaw + (np.pi if pop.rng.random() < 0.3 else 0) + pop.rng.normal(0, 0.03),
+                    "vehicle.parked",
+                )
 
 
 def _moving_vehicles(pop: _Population, roi, duration: float) -> None:
@@ -180,12 +244,25 @@ def _moving_vehicles(pop: _Population, roi, duration: float) -> None:
     if not pieces:
         return
     lengths = np.array([pl.arc_length(loc.lanes[i].centerline)[-1] for i in pieces])
-    for _ in range(pop.count(lengths.sum() / 40.0)):
-        cat = pop.category({"vehicle.car": 70, "vehicle.bus.rigid": 6, "vehicle.truck": 8, "vehicle.motorcycle": 6,
-                            "vehicle.bicycle": 5, "vehicle.emergency.police": 3, "vehicle.construction": 1,
-                            "vehicle.emergency.ambulance": 1})
-        v = {"vehicle.bus.rigid": (5, 10), "vehicle.truck": (5, 11), "vehicle.bicycle": (3, 6),
-             "vehicle.construction": (3, 7)}.get(cat, (6, 13))
+    for _ in range(pop.count(lengths.sum() / 32.0)):
+        cat = pop.category(
+            {
+                "vehicle.car": 70,
+                "vehicle.bus.rigid": 6,
+                "vehicle.truck": 8,
+                "vehicle.motorcycle": 6,
+                "vehicle.bicycle": 5,
+                "vehicle.emergency.police": 3,
+                "vehicle.construction": 1,
+                "vehicle.emergency.ambulance": 1,
+            }
+        )
+        v = {
+            "vehicle.bus.rigid": (5, 10),
+            "vehicle.truck": (5, 11),
+            "vehicle.bicycle": (3, 6),
+            "vehicle.construction": (3, 7),
+        }.get(cat, (6, 13))
         v_max = pop.rng.uniform(*v) if pop.rng.random() > 0.12 else 0.0  # some wait (stopped)
         piece = pieces[int(pop.rng.choice(len(pieces), p=lengths / lengths.sum()))]
         route, s0 = random_route(loc, pop.rng, v[1] * duration + 30, piece=piece, keep_lane=True)
@@ -194,7 +271,7 @@ def _moving_vehicles(pop: _Population, roi, duration: float) -> None:
         s = drive(route, s0, v_max, pop.times)
         xy, yaw = route.pose(s)
         cycle = cat in ("vehicle.bicycle", "vehicle.motorcycle")
-        attr = ("cycle.with_rider" if cycle else ("vehicle.moving" if v_max > 0 else "vehicle.stopped"))
+        attr = "cycle.with_rider" if cycle else ("vehicle.moving" if v_max > 0 else "vehicle.stopped")
         truck = pop.new(cat, xy, yaw, attr)
         if cat == "vehicle.truck" and pop.rng.random() < 0.4:  # with a trailer behind
             trailer_len = CATEGORIES["vehicle.trailer"].size[1]
@@ -224,9 +301,16 @@ def _pedestrians(pop: _Population, roi) -> None:
             line = lines[int(pop.rng.choice(len(lines), p=lengths / lengths.sum()))]
             if pop.rng.random() < 0.5:
                 line = line[::-1]
-            cat = pop.category({"human.pedestrian.adult": 90, "human.pedestrian.stroller": 3,
-                                "human.pedestrian.wheelchair": 1.5, "human.pedestrian.personal_mobility": 2.5,
-                                "animal": 1.5, "vehicle.bicycle": 1.5})
+            cat = pop.category(
+                {
+                    "human.pedestrian.adult": 90,
+                    "human.pedestrian.stroller": 3,
+                    "human.pedestrian.wheelchair": 1.5,
+                    "human.pedestrian.personal_mobility": 2.5,
+                    "animal": 1.5,
+                    "vehicle.bicycle": 1.5,
+                }
+            )
             route = Route(pl.resample(line, 0.5))
             s0 = pop.rng.uniform(0, route.length)
             walking = pop.rng.random() < 0.7
@@ -237,7 +321,8 @@ def _pedestrians(pop: _Population, roi) -> None:
             lateral = pop.rng.normal(0, 0.25)
             normal = np.stack([-np.sin(yaw), np.cos(yaw)], -1)
             attr = {"vehicle.bicycle": "cycle.without_rider", "animal": None}.get(
-                cat, "pedestrian.moving" if v > 0 else "pedestrian.standing")
+                cat, "pedestrian.moving" if v > 0 else "pedestrian.standing"
+            )
             pop.new(cat, xy + lateral * normal, yaw, attr)
     # people crossing the road
     for quad in loc.crossings:
@@ -259,15 +344,20 @@ def _pedestrians(pop: _Population, roi) -> None:
 
 def _construction_zones(pop: _Population, roi) -> None:
     loc = pop.loc
-    for _ in range(pop.count(0.8)):
-        road = loc.roads[int(pop.rng.integers(len(loc.roads)))]
-        if road.s_end - road.s_start < 40:
-            continue
+    roads = [
+        r
+        for r in loc.roads
+        if r.s_end - r.s_start >= 40 and roi.intersects(shapely.linestrings(r.segment_line()))
+    ]
+    for _ in range(pop.count(1.2) if roads else 0):
+        road = roads[int(pop.rng.integers(len(roads)))]
         side = float(pop.rng.choice([1.0, -1.0]))
         s = pl.arc_length(road.centerline)
         start = pop.rng.uniform(road.s_start + 8, road.s_end - 30)
         zone_len = pop.rng.uniform(12, 22)
-        outer = road.lanes * road.lane_width + (road.parking_width if road.parking[0 if side > 0 else 1] else 0)
+        outer = road.lanes * road.lane_width + (
+            road.parking_width if road.parking[0 if side > 0 else 1] else 0
+        )
         inner = outer - road.lane_width * 0.9
         centre = pl.at(road.centerline, np.array([start]), s)[0]
         if not roi.contains(shapely.points(centre)):
@@ -281,7 +371,9 @@ def _construction_zones(pop: _Population, roi) -> None:
             p = pl.at(road.centerline, np.array([q - 0.3, q + 0.3]), s)
             t = (p[1] - p[0]) / np.linalg.norm(p[1] - p[0])
             n = side * np.array([-t[1], t[0]])
-            pop.new("movable_object.barrier", p.mean(0) + (inner + outer) / 2 * n, np.arctan2(t[1], t[0]), None)
+            pop.new(
+                "movable_object.barrier", p.mean(0) + (inner + outer) / 2 * n, np.arctan2(t[1], t[0]), None
+            )
         if pop.rng.random() < 0.7:
             q = start + zone_len / 2
             p = pl.at(road.centerline, np.array([q - 0.5, q + 0.5]), s)
@@ -292,8 +384,8 @@ def _construction_zones(pop: _Population, roi) -> None:
 
 
 def _keep_free(tracks: list[Track], fixed: list[np.ndarray], margin: float = 0.15) -> list[Track]:
-    """Greedy: keep a track when it never overlaps an obstacle of ``fixed`` (footprints ``(T, 4, 2)`` over time or
-    ``(1, 4, 2)`` static) or a track kept before it. Checked at up to 60 steps of the scene."""
+    """Greedy: keep a track when it never overlaps an obstacle of ``fixed`` (footprints ``(T, 4, 2)`` over
+    time, or ``(1, 4, 2)`` static) or a track kept before it. Checked at up to 60 steps of the scene."""
     if not tracks:
         return []
     T = len(tracks[0].yaw)
@@ -304,7 +396,9 @@ def _keep_free(tracks: list[Track], fixed: list[np.ndarray], margin: float = 0.1
     feet = np.stack([b.footprints() for b in boxes])  # S N 4 2
     centres = feet.mean(2)  # S N 2
     radius = np.linalg.norm(boxes[0].size[:, :2], axis=1) / 2
-    obstacles = np.stack([f[steps] if len(f) > 1 else np.repeat(f, len(steps), 0) for f in fixed], 1)  # S F 4 2
+    obstacles = np.stack(
+        [f[steps] if len(f) > 1 else np.repeat(f, len(steps), 0) for f in fixed], 1
+    )  # S F 4 2
     obst_c = obstacles.mean(2)
     obst_r = np.linalg.norm(obstacles - obst_c[:, :, None], axis=-1).max(-1)
 
@@ -319,7 +413,9 @@ def _keep_free(tracks: list[Track], fixed: list[np.ndarray], margin: float = 0.1
     for i in range(len(tracks)):
         if collides(i, obstacles, obst_c, obst_r):
             continue
-        if kept and collides(i, feet[:, kept], centres[:, kept], np.broadcast_to(radius[kept], (len(steps), len(kept)))):
+        if kept and collides(
+            i, feet[:, kept], centres[:, kept], np.broadcast_to(radius[kept], (len(steps), len(kept)))
+        ):
             continue
         kept.append(i)
     return [tracks[i] for i in kept]
@@ -341,11 +437,16 @@ def populate(
         ego_xy: ``(T, 2)`` the ego path (objects are placed within ``reach`` metres of it).
         ego_footprints: ``(T, 4, 2)`` the ego's footprint at each step (nothing may overlap it).
     """
-    roi = shapely.linestrings(ego_xy).buffer(reach) if len(ego_xy) > 1 else shapely.points(ego_xy[0]).buffer(reach)
+    roi = (
+        shapely.linestrings(ego_xy).buffer(reach)
+        if len(ego_xy) > 1
+        else shapely.points(ego_xy[0]).buffer(reach)
+    )
     pop = _Population(location, rng, times, density)
     duration = float(times[-1] - times[0]) if len(times) > 1 else 0.0
-    blocked = unary_union([Polygon(q).buffer(1.5) for q in location.crossings] + [d.buffer(1.0) for d in
-                                                                                   location.driveways])
+    blocked = unary_union(
+        [Polygon(q).buffer(1.5) for q in location.crossings] + [d.buffer(1.0) for d in location.driveways]
+    )
     _construction_zones(pop, roi)
     _parked_on_strips(pop, roi, blocked)
     _parked_in_carparks(pop, roi)
@@ -353,7 +454,9 @@ def populate(
     _moving_vehicles(pop, roi, duration)
     occ = location.occluders
     solid = np.isin(occ.name, ["building", "wall", "tree_trunk"])
-    near = np.linalg.norm(occ.center[:, None, :2] - ego_xy[None, :: max(1, len(ego_xy) // 20)], axis=-1).min(1)
+    near = np.linalg.norm(occ.center[:, None, :2] - ego_xy[None, :: max(1, len(ego_xy) // 20)], axis=-1).min(
+        1
+    )
     fixed = [f[None] for f in occ.subset(solid & (near < reach + 40)).footprints()]
     fixed.append(ego_footprints)
     return _keep_free(pop.tracks, fixed)

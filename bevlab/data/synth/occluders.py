@@ -16,10 +16,18 @@ from bevlab.data.synth.boxes import Boxes
 
 OCCLUDER_KINDS = ("building", "wall", "tree_trunk", "tree_crown")
 
-_BUILDING_COLOURS = np.array([
-    [0.72, 0.66, 0.58], [0.60, 0.58, 0.56], [0.55, 0.36, 0.28], [0.80, 0.78, 0.72], [0.45, 0.47, 0.52],
-    [0.70, 0.55, 0.42], [0.85, 0.82, 0.74], [0.50, 0.42, 0.38],
-])
+_BUILDING_COLOURS = np.array(
+    [
+        [0.72, 0.66, 0.58],
+        [0.60, 0.58, 0.56],
+        [0.55, 0.36, 0.28],
+        [0.80, 0.78, 0.72],
+        [0.45, 0.47, 0.52],
+        [0.70, 0.55, 0.42],
+        [0.85, 0.82, 0.74],
+        [0.50, 0.42, 0.38],
+    ]
+)
 
 
 class _Placer:
@@ -36,8 +44,13 @@ class _Placer:
     def boxes(self) -> Boxes:
         if not self.yaws:
             return Boxes.empty()
-        return Boxes(np.array(self.centers), np.array(self.sizes), np.array(self.yaws), np.array(self.names),
-                     np.array(self.colors))
+        return Boxes(
+            np.array(self.centers),
+            np.array(self.sizes),
+            np.array(self.yaws),
+            np.array(self.names),
+            np.array(self.colors),
+        )
 
 
 def _tree(placer: _Placer, xy: np.ndarray, rng: np.random.Generator) -> None:
@@ -61,9 +74,11 @@ def _rings(poly: Polygon) -> list[np.ndarray]:
 def _edges(poly: Polygon, min_length: float) -> list[tuple[np.ndarray, np.ndarray, float]]:
     """Straight pieces ``(start, unit direction, length)`` of the rings (polygon on the left)."""
     out = []
-    for ring in (np.asarray(r.coords) for r in (orient(poly.simplify(0.8)).exterior,
-                                                *orient(poly.simplify(0.8)).interiors)):
-        for a, b in zip(ring[:-1], ring[1:]):
+    for ring in (
+        np.asarray(r.coords)
+        for r in (orient(poly.simplify(0.8)).exterior, *orient(poly.simplify(0.8)).interiors)
+    ):
+        for a, b in zip(ring[:-1], ring[1:], strict=True):
             length = float(np.linalg.norm(b - a))
             if length >= min_length:
                 out.append((a, (b - a) / length, length))
@@ -98,9 +113,19 @@ def _buildings(placer: _Placer, block: Polygon, style: dict, rng: np.random.Gene
                         if part.contains(rect) and not any(rect.intersects(p) for p in placed):
                             placed.append(rect)
                             centre = np.asarray(rect.centroid.coords)[0]
-                            colour = _BUILDING_COLOURS[rng.integers(len(_BUILDING_COLOURS))] * rng.uniform(0.85, 1.1)
-                            placer.add(centre, depth, chord, 0.0, height, float(np.arctan2(e[1], e[0])),
-                                       "building", colour.clip(0, 1))
+                            colour = _BUILDING_COLOURS[rng.integers(len(_BUILDING_COLOURS))] * rng.uniform(
+                                0.85, 1.1
+                            )
+                            placer.add(
+                                centre,
+                                depth,
+                                chord,
+                                0.0,
+                                height,
+                                float(np.arctan2(e[1], e[0])),
+                                "building",
+                                colour.clip(0, 1),
+                            )
                             done = True
                             break
                     if done:
@@ -121,8 +146,16 @@ def _walls(placer: _Placer, block: Polygon, p_wall: float, rng: np.random.Genera
                 continue
             centre = start + e * (a + b) / 2
             grey = rng.uniform(0.45, 0.75)
-            placer.add(centre, 0.25, b - a, 0.0, rng.uniform(1.2, 2.6), float(np.arctan2(e[1], e[0])), "wall",
-                       np.array([grey, grey * 0.97, grey * 0.92]))
+            placer.add(
+                centre,
+                0.25,
+                b - a,
+                0.0,
+                rng.uniform(1.2, 2.6),
+                float(np.arctan2(e[1], e[0])),
+                "wall",
+                np.array([grey, grey * 0.97, grey * 0.92]),
+            )
 
 
 def _park(placer: _Placer, block: Polygon, rng: np.random.Generator) -> None:
@@ -169,10 +202,10 @@ def place_occluders(location, blocks: list[Polygon], rng: np.random.Generator) -
         if block.area < 150:
             continue
         kind = rng.random()
-        if kind < style["p_park"]:
+        if kind < style["p_park"] and not block.interiors:  # the block around the town is never a park
             _park(placer, block, rng)
             _walls(placer, block, style["p_wall"] * 0.5, rng)
-        elif kind < style["p_park"] + 0.08:
+        elif kind < style["p_park"] + 0.08 and not block.interiors:
             _walls(placer, block, style["p_wall"] * 2, rng)
         else:
             _walls(placer, block, style["p_wall"], rng)

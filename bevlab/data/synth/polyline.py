@@ -60,7 +60,9 @@ def band(points: np.ndarray, left: float, right: float) -> Polygon:
     return Polygon(np.concatenate([a, b[::-1]])).buffer(0)
 
 
-def bezier(p0: np.ndarray, p1: np.ndarray, p2: np.ndarray, p3: np.ndarray | None = None, n: int = 64) -> np.ndarray:
+def bezier(
+    p0: np.ndarray, p1: np.ndarray, p2: np.ndarray, p3: np.ndarray | None = None, n: int = 64
+) -> np.ndarray:
     """Quadratic (3 points) or cubic (4 points) Bezier curve sampled at ``n`` parameter values."""
     u = np.linspace(0.0, 1.0, n)[:, None]
     if p3 is None:

@@ -1,6 +1,7 @@
 """Size presets of the synthetic world and the resolved parameter set every other module reads.
 
-``tiny`` is for unit tests (seconds), ``small`` for the quickstart (a light model learns in a few CPU minutes),
+``tiny`` is for unit tests (seconds), ``small`` for the quickstart (a light model learns in a few CPU
+minutes),
 ``benchmark`` for the ablation reproduction (enough scenes and variety for stable validation numbers).
 """
 
@@ -66,14 +67,28 @@ class SynthParams:
 
 PRESETS: dict[str, SynthParams] = {
     "tiny": SynthParams(
-        scenes=4, samples_per_scene=4, image_size=(96, 176), av2_image_size=(128, 96), blocks=(3, 3),
-        block_size=(70.0, 90.0), lidar_azimuths=540, material_resolution=0.1,
+        scenes=4,
+        samples_per_scene=4,
+        image_size=(96, 176),
+        av2_image_size=(128, 96),
+        blocks=(3, 3),
+        block_size=(70.0, 90.0),
+        lidar_azimuths=540,
+        material_resolution=0.1,
     ),
     "small": SynthParams(
-        scenes=32, samples_per_scene=16, image_size=(225, 400), av2_image_size=(256, 194), blocks=(4, 5),
+        scenes=32,
+        samples_per_scene=16,
+        image_size=(225, 400),
+        av2_image_size=(256, 194),
+        blocks=(4, 5),
     ),
     "benchmark": SynthParams(
-        scenes=160, samples_per_scene=40, image_size=(450, 800), av2_image_size=(512, 388), blocks=(5, 7),
+        scenes=160,
+        samples_per_scene=40,
+        image_size=(450, 800),
+        av2_image_size=(512, 388),
+        blocks=(5, 7),
     ),
 }
 

@@ -1,9 +1,10 @@
 """Vectorised ray casting against the ground plane ``z = 0`` and upright boxes (slab test, nearest hit).
 
 Every sensor shares the same caster: rays from one origin (world metres, float64), directions of any length
-(the hit parameter ``t`` is in units of the direction: camera rays with ``z_cam = 1`` give depth, unit rays give
-range). Boxes are tested only against their candidate rays (chosen by the sensor: pixels inside the box's
-projected rectangle, LiDAR firings inside its azimuth window), so the cost is pixels x boxes only where boxes are.
+(the hit parameter ``t`` is in units of the direction: camera rays with ``z_cam = 1`` give depth, unit rays
+give range). Boxes are tested only against their candidate rays (chosen by the sensor: pixels inside the box's
+projected rectangle, LiDAR firings inside its azimuth window), so the cost is pixels x boxes only where
+boxes are.
 """
 
 from __future__ import annotations
@@ -32,8 +33,9 @@ class Hits:
     """``(n,)`` int8: +1 or -1, the side of that axis (the face's outward normal in box coordinates)."""
 
     def points(self, origin: np.ndarray, dirs: np.ndarray) -> np.ndarray:
-        """``(n, 3)`` world hit points (inf where nothing was hit)."""
-        return origin[None] + self.t[:, None] * dirs
+        """``(n, 3)`` world hit points (inf or nan where nothing was hit)."""
+        with np.errstate(invalid="ignore"):
+            return origin[None] + self.t[:, None] * dirs
 
 
 def cast(

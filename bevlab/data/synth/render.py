@@ -25,8 +25,15 @@ from bevlab.data.synth.materials import (
 )
 from bevlab.data.synth.raycast import GROUND, NOTHING, Hits, cast, face_normals, local_points
 
-VEHICLES = ("vehicle.car", "vehicle.truck", "vehicle.bus.rigid", "vehicle.construction", "vehicle.emergency.police",
-            "vehicle.emergency.ambulance", "vehicle.trailer")
+VEHICLES = (
+    "vehicle.car",
+    "vehicle.truck",
+    "vehicle.bus.rigid",
+    "vehicle.construction",
+    "vehicle.emergency.police",
+    "vehicle.emergency.ambulance",
+    "vehicle.trailer",
+)
 
 
 @dataclass
@@ -50,14 +57,18 @@ def scene_lighting(rng: np.random.Generator) -> Lighting:
     overcast = rng.random() < 0.3
     elevation = np.deg2rad(rng.uniform(15, 70))
     azimuth = rng.uniform(-np.pi, np.pi)
-    sun = np.array([np.cos(elevation) * np.cos(azimuth), np.cos(elevation) * np.sin(azimuth), np.sin(elevation)])
+    sun = np.array(
+        [np.cos(elevation) * np.cos(azimuth), np.cos(elevation) * np.sin(azimuth), np.sin(elevation)]
+    )
     warm = rng.uniform(0.0, 0.12)
     return Lighting(
         sun=sun,
         sun_strength=rng.uniform(0.15, 0.3) if overcast else rng.uniform(0.45, 0.7),
         ambient=rng.uniform(0.6, 0.75) if overcast else rng.uniform(0.4, 0.55),
         tint=np.array([1.0 + warm, 1.0, 1.0 - warm]),
-        zenith=np.array([0.62, 0.64, 0.68]) if overcast else np.array([0.25, 0.45, 0.80]) * rng.uniform(0.9, 1.1),
+        zenith=np.array([0.62, 0.64, 0.68])
+        if overcast
+        else np.array([0.25, 0.45, 0.80]) * rng.uniform(0.9, 1.1),
         horizon=np.array([0.78, 0.79, 0.80]) if overcast else np.array([0.75, 0.82, 0.90]),
         haze=rng.uniform(150, 400),
         exposure=rng.uniform(0.85, 1.15),
@@ -131,8 +142,9 @@ def box_albedo(boxes: Boxes, hits: Hits, local: np.ndarray, on_box: np.ndarray) 
     col[window] = np.array([0.12, 0.14, 0.18])
     wheels = vehicle & side & (z < 0.32)
     col[wheels] = np.array([0.06, 0.06, 0.06])
-    person = np.isin(name, ("human.pedestrian.adult", "human.pedestrian.wheelchair",
-                            "human.pedestrian.personal_mobility"))
+    person = np.isin(
+        name, ("human.pedestrian.adult", "human.pedestrian.wheelchair", "human.pedestrian.personal_mobility")
+    )
     legs = person & (z < 0.48 * h)
     col[legs] *= 0.45
     head = person & (z > 0.88 * h)

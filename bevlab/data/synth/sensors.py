@@ -25,10 +25,18 @@ AV2_CAMERA = {
     "K": [[1776.04, 0.0, 777.99], [0.0, 1776.04, 1013.52], [0.0, 0.0, 1.0]],
     "translation": (1.635, 0.003, 1.40),
 }
-NUSCENES_LIDAR = {"translation": (0.943713, 0.0, 1.84023), "yaw": -np.pi / 2,
-                  "elevations_deg": np.linspace(-30.67, 10.67, 32), "max_range": 80.0}
-AV2_LIDAR = {"translation": (1.35, 0.0, 1.95), "yaw": 0.0, "elevations_deg": np.linspace(-25.0, 15.0, 32),
-             "max_range": 100.0}
+NUSCENES_LIDAR = {
+    "translation": (0.943713, 0.0, 1.84023),
+    "yaw": -np.pi / 2,
+    "elevations_deg": np.linspace(-30.67, 10.67, 32),
+    "max_range": 80.0,
+}
+AV2_LIDAR = {
+    "translation": (1.35, 0.0, 1.95),
+    "yaw": 0.0,
+    "elevations_deg": np.linspace(-25.0, 15.0, 32),
+    "max_range": 100.0,
+}
 
 # camera axes (x right, y down, z forward) in the ego frame (x forward, y left, z up)
 _EGO_FROM_CAM_LEVEL = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
@@ -102,7 +110,7 @@ class Rig:
 
 
 def make_rig(fmt: str, image_size: tuple[int, int], azimuths: int, rng: np.random.Generator) -> Rig:
-    """The rig of one scene for ``fmt`` ``"nuscenes"`` or ``"av2"`` (the perturbation is drawn from ``rng``)."""
+    """The rig of one scene for ``fmt`` ``"nuscenes"`` or ``"av2"`` (perturbation drawn from ``rng``)."""
     cam, lidar = (NUSCENES_CAMERA, NUSCENES_LIDAR) if fmt == "nuscenes" else (AV2_CAMERA, AV2_LIDAR)
     k = scale_intrinsics(torch.tensor(cam["K"], dtype=torch.float64), cam["size"], tuple(image_size)).numpy()
     pitch = np.deg2rad(rng.uniform(-0.5, 2.0))  # positive: looking down

@@ -35,7 +35,8 @@ class Route:
 
 
 def _connector(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Cubic Bezier through a junction from the end of lane ``a`` to the start of lane ``b`` (no end points)."""
+    """Cubic Bezier through a junction from the end of lane ``a`` to the start of lane ``b`` (without the
+    end points)."""
     p0, p3 = a[-1], b[0]
     t0 = (a[-1] - a[-2]) / np.linalg.norm(a[-1] - a[-2])
     t1 = (b[1] - b[0]) / np.linalg.norm(b[1] - b[0])
@@ -52,7 +53,8 @@ def random_route(
     start_s: float | None = None,
     keep_lane: bool = False,
 ) -> tuple[Route, float]:
-    """A random drive of at least ``length`` metres: lane ``piece`` (random if None) from arc length ``start_s``
+    """A random drive of at least ``length`` metres: lane ``piece`` (random if None) from arc length
+    ``start_s``
     (random if None), then random turns at junctions (never a U-turn).
 
     Returns the route (starting at the beginning of the first lane piece) and the arc length of the start.
@@ -87,8 +89,9 @@ def random_route(
     return Route(points), float(start_s)
 
 
-def speed_profile(route: Route, v_max: float, lateral_acc: float = 2.0, acc: float = 1.5,
-                  dec: float = 2.5) -> np.ndarray:
+def speed_profile(
+    route: Route, v_max: float, lateral_acc: float = 2.0, acc: float = 1.5, dec: float = 2.5
+) -> np.ndarray:
     """Speed ``(n,)`` m/s at every route point: ``v_max``, slower in curves, smooth accelerations."""
     kappa = pl.curvature(route.points)
     kappa = np.convolve(kappa, np.ones(9) / 9, mode="same")

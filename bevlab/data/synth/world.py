@@ -27,7 +27,8 @@ from bevlab.data.synth.trajectory import drive, random_route
 FIRST_SCENE_NUMBER = 5000
 """Scene names start at ``scene-5000`` (real nuScenes scene numbers end at 1110)."""
 EGO_SIZE = (1.9, 4.7, 1.6)
-"""Ego vehicle (width, length, height); its origin is the rear axle on the ground, 1.35 m behind the centre."""
+"""Ego vehicle (width, length, height); its origin is the rear axle on the ground, 1.35 m behind the
+centre."""
 ANNOTATION_RADIUS = 80.0
 """Objects are annotated when their centre is within this distance (m) of the ego."""
 VISIBILITY_BINS = (0.4, 0.6, 0.8)
@@ -53,7 +54,7 @@ def val_indices(n: int) -> set[int]:
 
 @dataclass
 class Scene:
-    """One drive: ego poses and object tracks at 10 Hz steps (keyframes every ``STEPS_PER_KEYFRAME`` steps)."""
+    """One drive: ego poses and object tracks at 10 Hz steps (a keyframe every ``STEPS_PER_KEYFRAME``)."""
 
     plan: ScenePlan
     times: np.ndarray
@@ -107,8 +108,15 @@ def _ego_footprints(xy: np.ndarray, yaw: np.ndarray, margin: float = 1.0) -> np.
     left = np.stack([-s, c], -1)
     centre = xy + 1.35 * fwd
     hl, hw = length / 2 + margin, w / 2 + margin
-    return np.stack([centre - hl * fwd - hw * left, centre + hl * fwd - hw * left,
-                     centre + hl * fwd + hw * left, centre - hl * fwd + hw * left], 1)
+    return np.stack(
+        [
+            centre - hl * fwd - hw * left,
+            centre + hl * fwd - hw * left,
+            centre + hl * fwd + hw * left,
+            centre - hl * fwd + hw * left,
+        ],
+        1,
+    )
 
 
 class World:
@@ -119,8 +127,12 @@ class World:
         self.seed = int(seed)
         val = val_indices(params.scenes)
         self.scenes = [
-            ScenePlan(i, f"scene-{FIRST_SCENE_NUMBER + i:04d}", LOCATIONS[i % len(LOCATIONS)],
-                      "val" if i in val else "train")
+            ScenePlan(
+                i,
+                f"scene-{FIRST_SCENE_NUMBER + i:04d}",
+                LOCATIONS[i % len(LOCATIONS)],
+                "val" if i in val else "train",
+            )
             for i in range(params.scenes)
         ]
         self._locations: dict[str, Location] = {}
@@ -153,8 +165,9 @@ class World:
         route, s0 = random_route(loc, r, v_max * duration + 40.0)
         s = drive(route, s0, v_max, times)
         ego_xy, ego_yaw = route.pose(s)
-        tracks = populate(loc, r, times, ego_xy, _ego_footprints(ego_xy, ego_yaw),
-                          density=self.params.traffic_density)
+        tracks = populate(
+            loc, r, times, ego_xy, _ego_footprints(ego_xy, ego_yaw), density=self.params.traffic_density
+        )
         return Scene(plan, times, ego_xy, ego_yaw, tracks, scene_lighting(r))
 
     def rig(self, fmt: str, index: int) -> Rig:
@@ -176,16 +189,29 @@ class World:
         occluders = self.occluders_near(scene.plan.location, scene.ego_xy[step])
         every = Boxes.concat([objects, occluders])
         noise = rng(self.seed, "noise", fmt, scene.plan.index, step)
-        image, hits = render(world_from_cam, rig.intrinsics, rig.image_size, every, materials,
-                             ground_palette(loc.style), scene.lighting, noise)
+        image, hits = render(
+            world_from_cam,
+            rig.intrinsics,
+            rig.image_size,
+            every,
+            materials,
+            ground_palette(loc.style),
+            scene.lighting,
+            noise,
+        )
         sweep = simulate(world_from_lidar, rig, every, materials, noise)
         n = len(objects)
         pixel_box = np.where(hits.index >= n, -3 - (hits.index - n), hits.index).reshape(rig.image_size)
         on_obj = sweep.box[(sweep.box >= 0) & (sweep.box < n)]
         counts = np.bincount(objects.ident[on_obj], minlength=len(scene.tracks)) if n else np.zeros(0, int)
         return Observation(
-            image=image, sweep=sweep, world_from_cam=world_from_cam, world_from_lidar=world_from_lidar,
-            objects=objects, pixel_box=pixel_box, lidar_points_per_track=dict(enumerate(counts.tolist())),
+            image=image,
+            sweep=sweep,
+            world_from_cam=world_from_cam,
+            world_from_lidar=world_from_lidar,
+            objects=objects,
+            pixel_box=pixel_box,
+            lidar_points_per_track=dict(enumerate(counts.tolist())),
             visibility=_visibility(world_from_cam, rig, objects, every),
         )
 
@@ -197,8 +223,10 @@ def _visibility(world_from_cam: np.ndarray, rig: Rig, objects: Boxes, every: Box
         return {}
     g = np.array([-0.42, 0.0, 0.42])
     local = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3)  # 27 3 in units of l, w, h
-    pts = (np.einsum("nij,nkj->nki", objects.rotation(), local[None] * objects.size[:, None][..., [1, 0, 2]])
-           + objects.center[:, None])  # n 27 3
+    pts = (
+        np.einsum("nij,nkj->nki", objects.rotation(), local[None] * objects.size[:, None][..., [1, 0, 2]])
+        + objects.center[:, None]
+    )  # n 27 3
     origin = world_from_cam[:3, 3]
     cam_from_world = np.linalg.inv(world_from_cam)
     cam = pts @ cam_from_world[:3, :3].T + cam_from_world[:3, 3]

@@ -30,8 +30,14 @@ class SynthError(ValueError):
 
 
 def _identity(fmt: str, params: SynthParams, seed: int, version: str) -> dict[str, Any]:
-    return {"generator": "bevlab.data.synth", "generator_version": GENERATOR_VERSION, "format": fmt,
-            "seed": int(seed), "version": version, "params": params.to_dict()}
+    return {
+        "generator": "bevlab.data.synth",
+        "generator_version": GENERATOR_VERSION,
+        "format": fmt,
+        "seed": int(seed),
+        "version": version,
+        "params": params.to_dict(),
+    }
 
 
 def _check_folder(out: Path, identity: dict[str, Any]) -> dict[str, Any] | None:
@@ -43,8 +49,10 @@ def _check_folder(out: Path, identity: dict[str, Any]) -> dict[str, Any] | None:
     manifest_path = out / MANIFEST
     if not manifest_path.exists():
         if any(out.iterdir()):
-            raise SynthError(f"synth: --out {out} is not empty and was not written by 'bevlab synth'; "
-                             f"choose an empty or new folder")
+            raise SynthError(
+                f"synth: --out {out} is not empty and was not written by 'bevlab synth'; "
+                f"choose an empty or new folder"
+            )
         return None
     try:
         manifest = json.loads(manifest_path.read_text())
@@ -55,11 +63,16 @@ def _check_folder(out: Path, identity: dict[str, Any]) -> dict[str, Any] | None:
         diff = [k for k in identity if theirs.get(k) != identity[k]]
         if "params" in diff:
             diff.remove("params")
-            diff += [f"params.{k}" for k in identity["params"] if (theirs.get("params") or {}).get(k)
-                     != identity["params"][k]]
+            diff += [
+                f"params.{k}"
+                for k in identity["params"]
+                if (theirs.get("params") or {}).get(k) != identity["params"][k]
+            ]
         shown = ", ".join(f"{k} (there: {_lookup(theirs, k)!r}, now: {_lookup(identity, k)!r})" for k in diff)
-        raise SynthError(f"synth: --out {out} holds a synthetic dataset made with other arguments: {shown}; "
-                         f"use the same arguments to resume it, or another folder")
+        raise SynthError(
+            f"synth: --out {out} holds a synthetic dataset made with other arguments: {shown}; "
+            f"use the same arguments to resume it, or another folder"
+        )
     return manifest
 
 
@@ -130,7 +143,9 @@ def generate(
     if fmt not in FORMATS:
         raise SynthError(f"synth: unknown format {fmt!r}; choose one of {', '.join(FORMATS)}")
     try:
-        params = resolve_params(preset, scenes=scenes, samples_per_scene=samples_per_scene, image_size=image_size)
+        params = resolve_params(
+            preset, scenes=scenes, samples_per_scene=samples_per_scene, image_size=image_size
+        )
     except ValueError as e:
         raise SynthError(str(e)) from e
     if workers < 1:
@@ -143,8 +158,11 @@ def generate(
     if manifest is not None and manifest.get("complete"):
         return out
     out.mkdir(parents=True, exist_ok=True)
-    write_json(out / MANIFEST, {**identity, "preset": preset if isinstance(preset, str) else None,
-                                "complete": False}, indent=2)
+    write_json(
+        out / MANIFEST,
+        {**identity, "preset": preset if isinstance(preset, str) else None, "complete": False},
+        indent=2,
+    )
 
     world = World(params, seed)
     if fmt == "nuscenes":
@@ -164,7 +182,9 @@ def generate(
                 advance(frames)
         else:
             ctx = mp.get_context()  # fork on Linux (like DataLoader workers), spawn elsewhere
-            with ctx.Pool(min(workers, len(tasks)), initializer=_init_worker, initargs=(params, seed)) as pool:
+            with ctx.Pool(
+                min(workers, len(tasks)), initializer=_init_worker, initargs=(params, seed)
+            ) as pool:
                 for i, res in pool.imap_unordered(_run_scene, tasks):
                     results[i] = res
                     advance(frames)
@@ -175,8 +195,11 @@ def generate(
         write_tables(out, version, world, ordered)
         split = {s: [p.name for p in world.scenes if p.split == s] for s in ("train", "val")}
         write_json(out / version / "bevlab_split.json", split, indent=2)
-    write_json(out / MANIFEST, {**identity, "preset": preset if isinstance(preset, str) else None,
-                                "complete": True}, indent=2)
+    write_json(
+        out / MANIFEST,
+        {**identity, "preset": preset if isinstance(preset, str) else None, "complete": True},
+        indent=2,
+    )
     return out
 
 
@@ -191,8 +214,13 @@ class _progress:
             return lambda n: None
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
-        self.bar = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                            TextColumn("frames"), TimeRemainingColumn())
+        self.bar = Progress(
+            TextColumn("{task.description}"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TextColumn("frames"),
+            TimeRemainingColumn(),
+        )
         self.bar.__enter__()
         task = self.bar.add_task(self.description, total=self.total)
         return lambda n: self.bar.advance(task, n)
