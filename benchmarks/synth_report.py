@@ -173,30 +173,33 @@ COLOURS = {
 }
 
 
-def picture(examples: list, out: Path, n: int = 4) -> None:
-    """``n`` frames (image | BEV ground truth, far at the top, occluded cells darkened, outside FOV black)."""
+def picture(examples: list, out: Path, n: int = 4, height: int = 180) -> None:
+    """``n`` frames (image | BEV ground truth: far at the top, occluded cells darkened, outside the FOV black),
+    as a 256-colour PNG."""
     import cv2
+    from PIL import Image
 
     picks = examples[:: max(1, len(examples) // n)][:n]
     rows = []
     for path, masks, fov, occluded in picks:
         img = cv2.imread(path)
+        img = cv2.resize(
+            img, (round(img.shape[1] * height / img.shape[0]), height), interpolation=cv2.INTER_AREA
+        )
         bev = np.full((*GRID.shape, 3), 40, np.uint8)
         for cls, col in COLOURS.items():
             bev[masks[cls]] = col[::-1]
         bev[occluded] = (bev[occluded] * 0.45).astype(np.uint8)
         bev[~fov] = 0
         bev = cv2.resize(
-            bev[::-1],
-            (img.shape[0] * GRID.width // GRID.height, img.shape[0]),
-            interpolation=cv2.INTER_NEAREST,
+            bev[::-1], (height * GRID.width // GRID.height, height), interpolation=cv2.INTER_NEAREST
         )
-        rows.append(np.concatenate([img, np.full((img.shape[0], 4, 3), 255, np.uint8), bev], 1))
+        rows.append(np.concatenate([img, np.full((height, 4, 3), 255, np.uint8), bev], 1))
     grid = np.concatenate(
         [np.concatenate([r, np.full((4, r.shape[1], 3), 255, np.uint8)], 0) for r in rows], 0
     )
     out.parent.mkdir(parents=True, exist_ok=True)
-    cv2.imwrite(str(out), grid, [cv2.IMWRITE_PNG_COMPRESSION, 9])
+    Image.fromarray(grid[:, :, ::-1]).quantize(256).save(out, optimize=True)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -22,6 +22,7 @@ from shapely.geometry.polygon import orient
 from shapely.ops import unary_union
 
 from bevlab.data.synth import polyline as pl
+from bevlab.data.synth.boxes import Boxes
 from bevlab.data.synth.presets import SynthParams
 
 LOCATIONS: tuple[str, ...] = (
@@ -164,8 +165,8 @@ class Location:
     style: dict[str, float]
     """Per-location look: colours, building heights, densities (drawn once per location)."""
     static: dict[str, MultiPolygon] = field(default_factory=dict)
-    occluders: object = None
-    """``Boxes`` of buildings, walls, tree trunks and crowns (set by ``occluders.place_occluders``)."""
+    occluders: Boxes = field(default_factory=Boxes.empty)
+    """Buildings, walls, tree trunks and crowns (``occluders.place_occluders``)."""
 
     @property
     def canvas_edge(self) -> tuple[float, float]:
@@ -212,9 +213,8 @@ def snap(geom):
 
 
 # ---------------------------------------------------------------------------------------------------- network
-def _lattice(
-    params: SynthParams, rng: np.random.Generator
-) -> tuple[np.ndarray, list[tuple[int, int]], tuple]:
+def _lattice(params: SynthParams, rng: np.random.Generator) -> tuple[np.ndarray, list[tuple[int, int]]]:
+    """Junction positions ``(n, 2)`` of a jittered lattice and the roads (index pairs) kept between them."""
     nx = int(rng.integers(params.blocks[0], params.blocks[1] + 1))
     ny = int(np.clip(nx + rng.integers(-1, 2), params.blocks[0], params.blocks[1]))
     lo, hi = params.block_size
@@ -239,7 +239,7 @@ def _lattice(
         deg = np.bincount(np.array(list(trial)).ravel(), minlength=len(nodes))
         if deg[e[0]] >= 2 and deg[e[1]] >= 2 and _connected(trial, len(nodes)):
             keep = trial
-    return nodes, sorted(keep), (nx, ny)
+    return nodes, sorted(keep)
 
 
 def _on_boundary(e: tuple[int, int], nx: int, ny: int) -> bool:
@@ -478,11 +478,11 @@ def _style(rng: np.random.Generator, name: str) -> dict:
 
 def build_location(name: str, params: SynthParams, rng: np.random.Generator) -> Location:
     """The town of location ``name`` (deterministic for the generator's state)."""
-    from bevlab.data.synth.occluders import place_occluders
+    from bevlab.data.synth.occluders import place_occluders  # it reads Location
 
     style = _style(rng, name)
     left_hand = name.startswith("singapore")
-    nodes, edges, _ = _lattice(params, rng)
+    nodes, edges = _lattice(params, rng)
     margin = 60.0
     nodes = nodes - nodes.min(0) + ORIGIN_MARGIN + margin
     roads = _roads(nodes, edges, rng, style)

@@ -77,7 +77,10 @@ def simulate(
             pieces = [(lo, np.pi), (-np.pi, hi - 2 * np.pi)]
         idx = [np.arange(*np.searchsorted(az_sorted, [a, b])) for a, b in pieces]
         candidates.append(np.concatenate(idx))
-    hits = cast(origin, dirs, cand_boxes, candidates, max_t=rig.max_range)
+    feet = cand_boxes.footprints()
+    reach = np.linalg.norm(feet[:, 0] - feet[:, 2], axis=1) / 2 + cand_boxes.size[:, 2] / 2
+    t_min = np.maximum(np.linalg.norm(cand_boxes.center - origin, axis=1) - reach, 0.0)
+    hits = cast(origin, dirs, cand_boxes, candidates, max_t=rig.max_range, t_min=t_min)
     keep = np.isfinite(hits.t) & (rng.random(len(dirs)) > 0.01)
     t = hits.t[keep] + rng.normal(0.0, RANGE_NOISE, keep.sum())
     pts = origin + t[:, None] * dirs[keep]

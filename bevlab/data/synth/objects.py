@@ -26,7 +26,7 @@ class Category:
     name: str
     """nuScenes category."""
     size: tuple[float, float, float]
-    """Typical ``(width, length, height)`` in metres (means of the real nuScenes annotations, rounded)."""
+    """Typical ``(width, length, height)`` in metres (close to the nuScenes class averages)."""
     av2: str
     """Argoverse 2 category of the same object."""
     palette: str
@@ -125,12 +125,7 @@ class Track:
     yaw: np.ndarray
     """``(T,)``."""
     attribute: str | None
-
-    @property
-    def moving(self) -> np.ndarray:
-        """``(T,)`` bool: moved since the previous step."""
-        step = np.linalg.norm(np.diff(self.xy, axis=0), axis=1)
-        return np.concatenate([step[:1], step]) > 0.02
+    """nuScenes attribute (``vehicle.parked``, ``pedestrian.moving``, ...); None for cones, barriers, dogs."""
 
 
 def tracks_to_boxes(tracks: list[Track], step: int) -> Boxes:
@@ -342,18 +337,20 @@ def _pedestrians(pop: _Population, roi) -> None:
         pop.new("human.pedestrian.adult", xy, yaw, "pedestrian.moving")
 
 
-def _construction_zones(pop: _Population, roi) -> None:
+def _construction_zones(pop: _Population, roi, ego_xy: np.ndarray) -> None:
+    """Cones along a lane edge, barriers at both ends, maybe a construction vehicle, on roads the ego takes."""
     loc = pop.loc
-    roads = [
-        r
-        for r in loc.roads
-        if r.s_end - r.s_start >= 40 and roi.intersects(shapely.linestrings(r.segment_line()))
-    ]
-    for _ in range(pop.count(1.2) if roads else 0):
-        road = roads[int(pop.rng.integers(len(roads)))]
+    lines = [shapely.linestrings(r.segment_line()) for r in loc.roads]
+    for _ in range(pop.count(2.0)):
+        p = shapely.points(ego_xy[int(pop.rng.integers(len(ego_xy)))])
+        i = int(np.argmin(shapely.distance(lines, p)))
+        road = loc.roads[i]
+        if road.s_end - road.s_start < 40:
+            continue
         side = float(pop.rng.choice([1.0, -1.0]))
         s = pl.arc_length(road.centerline)
-        start = pop.rng.uniform(road.s_start + 8, road.s_end - 30)
+        at = road.s_start + float(shapely.line_locate_point(lines[i], p))
+        start = float(np.clip(at + pop.rng.uniform(-5, 35), road.s_start + 8, road.s_end - 30))
         zone_len = pop.rng.uniform(12, 22)
         outer = road.lanes * road.lane_width + (
             road.parking_width if road.parking[0 if side > 0 else 1] else 0
@@ -447,7 +444,7 @@ def populate(
     blocked = unary_union(
         [Polygon(q).buffer(1.5) for q in location.crossings] + [d.buffer(1.0) for d in location.driveways]
     )
-    _construction_zones(pop, roi)
+    _construction_zones(pop, roi, ego_xy)
     _parked_on_strips(pop, roi, blocked)
     _parked_in_carparks(pop, roi)
     _pedestrians(pop, roi)

@@ -44,6 +44,7 @@ def cast(
     boxes: Boxes,
     candidates: list[np.ndarray | slice],
     max_t: float = np.inf,
+    t_min: np.ndarray | None = None,
 ) -> Hits:
     """Nearest hit of every ray ``origin + t * dirs[i]`` (``t > 0``) among the ground and ``boxes``.
 
@@ -53,6 +54,8 @@ def cast(
         boxes: the boxes to test.
         candidates: per box, the ray indices (or a slice) that may hit it.
         max_t: hits beyond this parameter are ignored.
+        t_min: optional per-box lower bounds of ``t`` on the box; boxes are then tested nearest first and
+            rays already ending before a box's bound skip it (a speed-up; the result is the same).
     """
     n = len(dirs)
     t = np.full(n, np.inf)
@@ -68,7 +71,12 @@ def cast(
 
     half = boxes.half_extents()
     cos, sin = np.cos(boxes.yaw), np.sin(boxes.yaw)
-    for b, idx in enumerate(candidates):
+    order = range(len(candidates)) if t_min is None else np.argsort(t_min, kind="stable")
+    for b in order:
+        idx = candidates[b]
+        if t_min is not None:
+            flat = np.arange(n)[idx] if isinstance(idx, slice) else idx
+            idx = flat[t[flat] > t_min[b]]
         d = dirs[idx]
         if len(d) == 0:
             continue

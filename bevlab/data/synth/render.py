@@ -166,39 +166,56 @@ def box_albedo(boxes: Boxes, hits: Hits, local: np.ndarray, on_box: np.ndarray) 
     return col
 
 
-def _candidates(boxes: Boxes, cam_from_world: np.ndarray, k: np.ndarray, hw: tuple[int, int]) -> list:
+_EDGES = np.array([(a, b) for a in range(8) for b in range(a + 1, 8) if bin(a ^ b).count("1") == 1])
+"""The 12 edges of ``Boxes.corners()`` (corner indices differing in one sign bit)."""
+
+
+def _candidates(
+    boxes: Boxes, cam_from_world: np.ndarray, k: np.ndarray, hw: tuple[int, int], near: float = 0.05
+):
+    """Per box, the pixels of the rectangle around its projection (the box clipped to depth > ``near``), and a
+    lower bound of its depth."""
     h, w = hw
     corners = boxes.corners()  # n 8 3
     cam = corners @ cam_from_world[:3, :3].T + cam_from_world[:3, 3]
     out = []
     for c in cam:
         depth = c[:, 2]
-        if (depth <= 0.05).all():
+        if (depth <= near).all():
             out.append(np.zeros(0, dtype=np.int64))
             continue
-        if (depth <= 0.05).any():
-            out.append(slice(None))
-            continue
-        uv = c @ k.T
+        pts = c[depth > near]
+        if len(pts) < 8:  # straddles the image plane: add where the edges cross depth = near
+            a, b = c[_EDGES[:, 0]], c[_EDGES[:, 1]]
+            cross = (a[:, 2] - near) * (b[:, 2] - near) < 0
+            f = (near - a[cross, 2]) / (b[cross, 2] - a[cross, 2])
+            pts = np.concatenate([pts, a[cross] + f[:, None] * (b[cross] - a[cross])])
+        uv = pts @ k.T
         uv = uv[:, :2] / uv[:, 2:]
-        u0, v0 = np.floor(uv.min(0)).astype(int) - 1
-        u1, v1 = np.ceil(uv.max(0)).astype(int) + 2
+        u0, v0 = np.floor(np.clip(uv.min(0), -1e6, 1e6)).astype(int) - 1
+        u1, v1 = np.ceil(np.clip(uv.max(0), -1e6, 1e6)).astype(int) + 2
         u0, v0, u1, v1 = max(u0, 0), max(v0, 0), min(u1, w), min(v1, h)
         if u1 <= u0 or v1 <= v0:
             out.append(np.zeros(0, dtype=np.int64))
             continue
         rows, cols = np.mgrid[v0:v1, u0:u1]
         out.append((rows * w + cols).ravel())
-    return out
+    return out, np.maximum(cam[..., 2].min(1), 0.0)  # a convex box's nearest depth is at a corner
+
+
+_RAYS: dict[bytes, np.ndarray] = {}
 
 
 def pixel_rays(k: np.ndarray, world_from_cam: np.ndarray, hw: tuple[int, int]) -> np.ndarray:
     """``(H * W, 3)`` world directions of pixel centres, scaled so that the ray parameter is camera depth."""
-    h, w = hw
-    v, u = np.mgrid[0:h, 0:w].astype(np.float64)
-    pix = np.stack([u.ravel(), v.ravel(), np.ones(h * w)], 1)
-    d_cam = pix @ np.linalg.inv(k).T
-    return d_cam @ world_from_cam[:3, :3].T
+    key = np.asarray(k, np.float64).tobytes() + np.asarray(hw, np.int64).tobytes()
+    if key not in _RAYS:
+        h, w = hw
+        v, u = np.mgrid[0:h, 0:w].astype(np.float64)
+        pix = np.stack([u.ravel(), v.ravel(), np.ones(h * w)], 1)
+        _RAYS.clear()  # one camera at a time
+        _RAYS[key] = pix @ np.linalg.inv(k).T
+    return _RAYS[key] @ world_from_cam[:3, :3].T
 
 
 def render(
@@ -227,8 +244,8 @@ def render(
     rel = boxes.center - origin
     near = np.linalg.norm(rel[:, :2], axis=1) < max_distance * 0.5
     cand_boxes = boxes.subset(np.nonzero(near)[0])
-    cands = _candidates(cand_boxes, cam_from_world, k, hw)
-    hits = cast(origin, dirs, cand_boxes, cands, max_t=max_distance)
+    cands, nearest = _candidates(cand_boxes, cam_from_world, k, hw)
+    hits = cast(origin, dirs, cand_boxes, cands, max_t=max_distance, t_min=nearest)
     # map candidate indices back to the caller's box indices
     idx = np.nonzero(near)[0]
     on_box = hits.index >= 0
