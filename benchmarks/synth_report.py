@@ -174,8 +174,8 @@ COLOURS = {
 
 
 def picture(examples: list, out: Path, n: int = 4, height: int = 180) -> None:
-    """``n`` frames (image | BEV ground truth: far at the top, occluded cells darkened, outside the FOV black),
-    as a 256-colour PNG."""
+    """``n`` frames (image | BEV ground truth: far at the top, occluded cells darkened, outside the FOV
+    black), as a 256-colour PNG."""
     import cv2
     from PIL import Image
 

@@ -338,7 +338,7 @@ def _pedestrians(pop: _Population, roi) -> None:
 
 
 def _construction_zones(pop: _Population, roi, ego_xy: np.ndarray) -> None:
-    """Cones along a lane edge, barriers at both ends, maybe a construction vehicle, on roads the ego takes."""
+    """Cones along a lane edge, barriers at both ends, maybe a construction vehicle (on the ego's roads)."""
     loc = pop.loc
     lines = [shapely.linestrings(r.segment_line()) for r in loc.roads]
     for _ in range(pop.count(2.0)):
