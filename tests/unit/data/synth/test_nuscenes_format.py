@@ -13,7 +13,6 @@ import cv2
 import numpy as np
 import pytest
 import shapely
-from nuscenes.eval.detection.utils import category_to_detection_name
 from nuscenes.map_expansion.map_api import NuScenesMap
 from nuscenes.utils.data_classes import LidarPointCloud
 from nuscenes.utils.geometry_utils import points_in_box
@@ -200,7 +199,6 @@ def test_map_polygons_project_onto_their_colours(nusc, nuscenes_world):
             moved[:3, 3] += moved[:3, :3] @ np.array([1.5, 0.0, 0.0])  # 1.5 m to the camera's right
             shifted.append(ground_colour_agreement(image, k, np.linalg.inv(moved), classes, rects, rng)[0])
     assert len(scores) >= 4
-    print(scores, shifted)
     assert np.median(scores) > 0.9, scores
     assert np.median(shifted) < np.median(scores) - 0.08, (scores, shifted)
 
@@ -221,12 +219,7 @@ def test_boxes_project_onto_their_instance_colour(nusc, nuscenes_world):
                 ann = nusc.get("sample_annotation", t)
                 track = tracks[tuple(np.round(ann["translation"][:2], 6))]
                 rgb = track.color
-                if (
-                    ann["visibility_token"] != "4"
-                    or np.ptp(rgb) < 0.35
-                    or category_to_detection_name(ann["category_name"]) is None
-                    and "police" in ann["category_name"]
-                ):
+                if ann["visibility_token"] != "4" or np.ptp(rgb) < 0.35:  # hue needs a coloured, visible box
                     continue
                 x, y, z = ann["translation"]
                 point = np.array([[x, y, ann["size"][2] * 0.4]])
@@ -257,7 +250,6 @@ def test_ego_poses_agree_with_the_images(nusc):
         moved = pb.copy()
         moved[:3, 3] += pb[:3, :3] @ np.array([1.0, 0.0, 0.0])  # 1 m to the right
         bad.append(warped_consistency([ia, ib], [ka, kb], [pa, moved], 0, grid))
-    print(good, bad)
     assert np.median(good) > 0.6, good
     assert np.median(good) > np.median(bad) + 0.15, (good, bad)
 
