@@ -1,0 +1,97 @@
+"""Reading and writing label files: uint16 PNGs and JSON, written atomically (temp file + rename)."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+TEMP_SUFFIX = ".tmp"
+
+
+def _temp_path(path: Path) -> Path:
+    return path.with_name(f".{path.name}.{os.getpid()}{TEMP_SUFFIX}")
+
+
+def atomic_write_bytes(path: str | Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` through a temp file in the same folder and ``os.replace``.
+
+    A reader (or a rerun after a kill) sees either the old file, the complete new one, or nothing.
+    """
+    path = Path(path)
+    tmp = _temp_path(path)
+    try:
+        with open(tmp, "wb") as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def atomic_write_json(path: str | Path, obj: Any) -> None:
+    """JSON with sorted keys and a trailing newline (byte-identical for equal content), atomically."""
+    atomic_write_bytes(path, (json.dumps(obj, indent=2, sort_keys=True) + "\n").encode())
+
+
+def remove_stale_temp_files(folder: str | Path) -> int:
+    """Delete temp files a killed run left in ``folder`` (only names this module makes); returns the count."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        return 0
+    stale = [p for p in folder.iterdir() if p.name.startswith(".") and p.name.endswith(TEMP_SUFFIX)]
+    for p in stale:
+        p.unlink(missing_ok=True)
+    return len(stale)
+
+
+def encode_png16(label: np.ndarray) -> bytes:
+    """A ``(h, w)`` uint16 array as 16-bit greyscale PNG bytes (deterministic)."""
+    if label.dtype != np.uint16 or label.ndim != 2:
+        raise ValueError(f"encode_png16: expected a (h, w) uint16 array, got {label.dtype} {label.shape}")
+    ok, buf = cv2.imencode(".png", label)
+    if not ok:
+        raise RuntimeError("encode_png16: OpenCV could not encode the label")
+    return buf.tobytes()
+
+
+def write_label(path: str | Path, label: np.ndarray) -> None:
+    """Write a uint16 label PNG atomically."""
+    atomic_write_bytes(path, encode_png16(label))
+
+
+def read_label(path: str | Path, shape: tuple[int, int] | None = None) -> np.ndarray:
+    """Read a label PNG (bevlab's or PON's: 16-bit greyscale) as a ``(h, w)`` uint16 array.
+
+    Raises ``ValueError`` naming the file when it is missing, unreadable, not 16-bit greyscale or, when
+    ``shape`` is given, of another size.
+    """
+    label = try_read_label(path, shape)
+    if label is None:
+        path = Path(path)
+        if not path.exists():
+            raise ValueError(f"label file {path} does not exist")
+        raw = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+        found = "unreadable" if raw is None else f"{raw.dtype} {raw.shape}"
+        want = f"uint16 {shape}" if shape else "a 16-bit greyscale PNG"
+        raise ValueError(f"label file {path} is not a valid label: expected {want}, found {found}")
+    return label
+
+
+def try_read_label(path: str | Path, shape: tuple[int, int] | None = None) -> np.ndarray | None:
+    """Like :func:`read_label` but returns ``None`` for a missing or invalid file."""
+    if not Path(path).is_file():
+        return None
+    raw = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if raw is None or raw.ndim != 2:
+        return None
+    if raw.dtype != np.uint16:
+        # PON wrote PIL mode "I" images, which PNG stores as 16 bit; 8-bit files hold no ignore bit
+        return None
+    if shape is not None and raw.shape != tuple(shape):
+        return None
+    return raw

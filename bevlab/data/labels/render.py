@@ -1,0 +1,143 @@
+"""Labels of one camera keyframe from plain geometry (no dataset API): both label files of SPEC §2.
+
+Inputs are in the world frame (a ground frame whose plane z = 0 is the road); the labels are on the camera's
+own BEV grid, reached with PON's affine map :func:`bevlab.geometry.ground2d_from_bev` (rows x, y of
+``world_from_cam``; columns x, z). See :mod:`bevlab.data.protocol` for the bit layouts.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import shapely
+import torch
+from shapely.geometry.base import BaseGeometry
+
+from bevlab.data.protocol import (
+    BIT_FOV,
+    BIT_OCCLUDED,
+    BIT_UNMAPPED,
+    OBJECT_CLASSES,
+    PON_IGNORE_BIT,
+    PON_NUSCENES_CLASSES,
+    STATIC_CLASSES,
+    encode_bits,
+)
+from bevlab.data.labels.rasterise import rasterise_polygons, rasterise_quads
+from bevlab.data.labels.visibility import horizontal_fov_mask, occlusion_mask, true_fov_mask
+from bevlab.geometry import BEVGrid, ground2d_from_bev
+
+
+@dataclass
+class CameraKeyframe:
+    """Everything the labels of one camera keyframe depend on."""
+
+    token: str
+    """The camera's sample_data token (the label file's name)."""
+    intrinsics: np.ndarray
+    """``(3, 3)`` K of the stored image."""
+    world_from_cam: np.ndarray
+    """``(4, 4)`` camera pose (ego pose @ calibration)."""
+    image_hw: tuple[int, int]
+    """Stored image size (H, W)."""
+    box_footprints: np.ndarray = field(default_factory=lambda: np.zeros((0, 4, 2)))
+    """``(n, 4, 2)`` world ``(X, Y)`` of each box's four bottom corners."""
+    box_classes: Sequence[str | None] = ()
+    """Detection class of each box (``OBJECT_CLASSES``) or ``None`` for an unmapped category."""
+    lidar_world: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    """``(n, 3)`` one keyframe LiDAR sweep in the world frame."""
+
+
+@dataclass
+class CameraLabels:
+    """The masks of one camera keyframe (``(h, w)`` bool each) and their two encoded files."""
+
+    static: dict[str, np.ndarray]
+    objects: dict[str, np.ndarray]
+    unmapped: np.ndarray
+    horizontal_fov: np.ndarray
+    fov: np.ndarray
+    occluded: np.ndarray
+
+    def pon_file(self) -> np.ndarray:
+        """PON's uint16 label: bits 0-13 ``PON_NUSCENES_CLASSES``, bit 14 ignore."""
+        masks = [self.static[c] if c in self.static else self.objects[c] for c in PON_NUSCENES_CLASSES]
+        ignore = ~self.horizontal_fov | self.occluded | self.unmapped
+        assert len(masks) == PON_IGNORE_BIT
+        return encode_bits(np.stack([*masks, ignore]))
+
+    def bevlab_file(self) -> np.ndarray:
+        """bevlab's static uint16 label: bits 0-5 ``STATIC_CLASSES``, 6 FOV, 7 FOV & occluded, 8 unmapped."""
+        masks = [self.static[c] for c in STATIC_CLASSES]
+        assert len(masks) == BIT_FOV and BIT_OCCLUDED == BIT_FOV + 1 and BIT_UNMAPPED == BIT_FOV + 2
+        return encode_bits(np.stack([*masks, self.fov, self.fov & self.occluded, self.unmapped]))
+
+
+def bev_from_world2d(world_from_cam: np.ndarray) -> np.ndarray:
+    """``(3, 3)`` affine: world ground ``(X, Y, 1)`` -> the camera's BEV ``(x, z, 1)`` (inverse of PON's map)."""
+    a = ground2d_from_bev(torch.as_tensor(np.asarray(world_from_cam, dtype=np.float64))).numpy()
+    return np.linalg.inv(a)
+
+
+def bev_patch_world(world_from_cam: np.ndarray, grid: BEVGrid, margin: float = 1.0) -> shapely.Polygon:
+    """The grid's area (plus ``margin`` metres) as a world polygon, for spatial queries."""
+    a = ground2d_from_bev(torch.as_tensor(np.asarray(world_from_cam, dtype=np.float64))).numpy()
+    x0, z0, x1, z1 = grid.x_min - margin, grid.z_min - margin, grid.x_max + margin, grid.z_max + margin
+    corners = np.array([[x0, z0, 1], [x1, z0, 1], [x1, z1, 1], [x0, z1, 1]]) @ a.T
+    return shapely.Polygon(corners[:, :2])
+
+
+def _to_bev(geoms: Sequence[BaseGeometry], bev_from_world: np.ndarray) -> np.ndarray:
+    lin, off = bev_from_world[:2, :2], bev_from_world[:2, 2]
+    return shapely.transform(np.asarray(geoms, dtype=object), lambda p: p @ lin.T + off)
+
+
+def render_camera_labels(
+    frame: CameraKeyframe,
+    static_polygons: Mapping[str, Sequence[BaseGeometry]],
+    grid: BEVGrid = BEVGrid(),
+) -> CameraLabels:
+    """All masks of one camera keyframe.
+
+    Args:
+        frame: the keyframe's calibration, pose, boxes and LiDAR sweep.
+        static_polygons: world polygons near the camera per static class (names of ``STATIC_CLASSES``; a
+            missing class is empty).
+        grid: the BEV grid (default: PON's).
+    """
+    unknown = set(static_polygons) - set(STATIC_CLASSES)
+    if unknown:
+        raise ValueError(f"render_camera_labels: unknown static classes {sorted(unknown)}; "
+                         f"expected names of {STATIC_CLASSES}")
+    bev_from_world = bev_from_world2d(frame.world_from_cam)
+    static = {}
+    for name in STATIC_CLASSES:
+        polys = list(static_polygons.get(name, ()))
+        static[name] = rasterise_polygons(_to_bev(polys, bev_from_world), grid) if polys else \
+            np.zeros(grid.shape, dtype=bool)
+
+    footprints = np.asarray(frame.box_footprints, dtype=np.float64).reshape(-1, 4, 2)
+    if len(footprints) != len(frame.box_classes):
+        raise ValueError(f"render_camera_labels: {len(footprints)} box footprints but "
+                         f"{len(frame.box_classes)} box classes (keyframe {frame.token})")
+    bev_corners = footprints @ bev_from_world[:2, :2].T + bev_from_world[:2, 2]
+    names = np.array([c if c is not None else "" for c in frame.box_classes], dtype=object)
+    bad = set(names.tolist()) - set(OBJECT_CLASSES) - {""}
+    if bad:
+        raise ValueError(f"render_camera_labels: unknown object classes {sorted(bad)} (keyframe {frame.token})")
+    objects = {name: rasterise_quads(bev_corners[names == name], grid) for name in OBJECT_CLASSES}
+    unmapped = rasterise_quads(bev_corners[names == ""], grid)
+
+    cam_from_world = np.linalg.inv(np.asarray(frame.world_from_cam, dtype=np.float64))
+    pts = np.asarray(frame.lidar_world, dtype=np.float64).reshape(-1, 3)
+    points_cam = pts @ cam_from_world[:3, :3].T + cam_from_world[:3, 3]
+    return CameraLabels(
+        static=static,
+        objects=objects,
+        unmapped=unmapped,
+        horizontal_fov=horizontal_fov_mask(frame.intrinsics, frame.image_hw[1], grid),
+        fov=true_fov_mask(frame.intrinsics, frame.world_from_cam, frame.image_hw, grid),
+        occluded=occlusion_mask(points_cam, grid),
+    )

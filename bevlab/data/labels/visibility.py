@@ -1,0 +1,62 @@
+"""Visibility masks on the BEV grid: PON's horizontal FOV, the true FOV, and LiDAR occlusion (SPEC §2).
+
+All masks are ``(h, w)`` bool arrays on a :class:`~bevlab.geometry.BEVGrid` in the camera's own BEV frame
+(x right, z forward), row 0 nearest.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from bevlab.geometry import BEVGrid, fov_mask, img_from_bev, invert_rigid
+
+
+def horizontal_fov_mask(intrinsics: np.ndarray, image_width: int, grid: BEVGrid) -> np.ndarray:
+    """PON's FOV rule: cells whose column ``u = x / z * fu + cu`` lies in ``[0, image_width)``.
+
+    Only the horizontal extent counts (rows below the image's bottom edge stay visible). Used for PON's ignore
+    bit, so that bevlab's PON files are bit-compatible with PON's own.
+    """
+    fu, cu = float(intrinsics[0, 0]), float(intrinsics[0, 2])
+    x = grid.x_coords().numpy()
+    z = grid.z_coords().numpy()[:, None]
+    u = x / z * fu + cu
+    return (u >= 0) & (u < image_width)
+
+
+def true_fov_mask(
+    intrinsics: np.ndarray, world_from_cam: np.ndarray, image_hw: tuple[int, int], grid: BEVGrid
+) -> np.ndarray:
+    """SPEC §1's FOV: the cell's ground point is in front of the camera (depth > 0.1 m) and projects into the
+    image of size ``image_hw`` = (H, W). The grid is the camera's own BEV frame."""
+    world_from_cam_t = torch.as_tensor(np.asarray(world_from_cam, dtype=np.float64))
+    h = img_from_bev(torch.as_tensor(np.asarray(intrinsics, dtype=np.float64)), invert_rigid(world_from_cam_t),
+                     world_from_cam_t)
+    return fov_mask(h, grid, image_hw).numpy()
+
+
+def occlusion_mask(points_cam: np.ndarray, grid: BEVGrid) -> np.ndarray:
+    """PON's LiDAR occlusion: ``(h, w)`` bool, True where no LiDAR ray reaches the cell.
+
+    ``points_cam`` ``(n, 3)``: one keyframe sweep in the camera frame (x right, y down, z forward). Points are
+    binned by ``x / z`` in bins ``grid.resolution / grid.z_max`` wide (nearest bin); each bin keeps its maximum
+    depth ``z`` (0 without returns); a cell is occluded when the maximum depth of its bin is smaller than its
+    own ``z``, so a bin with no return occludes its whole ray. The arithmetic is PON's, in float64, including
+    its bin range (points of bin 0 are dropped), so masks are bit-identical to PON's generator.
+    """
+    pts = np.asarray(points_cam, dtype=np.float64)
+    x1, z1, x2, z2 = grid.x_min, grid.z_min, grid.x_max, grid.z_max
+    ray_width = grid.resolution / z2
+    ray_offset = x1 / ray_width
+    num_rays = int((x2 - x1) / ray_width)
+    depth = pts[:, 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ray = np.round(pts[:, 0] / depth / ray_width - ray_offset)
+    keep = (ray > 0) & (ray < num_rays) & (depth > 0)
+    max_depth = np.zeros(num_rays)
+    np.maximum.at(max_depth, ray[keep].astype(np.int64), depth[keep])
+    x = grid.x_coords().numpy()
+    z = grid.z_coords().numpy()[:, None]
+    cell_ray = np.round(x / z / ray_width - ray_offset).astype(np.int64)
+    return max_depth[np.clip(cell_ray, 0, num_rays - 1)] < z
