@@ -30,6 +30,7 @@ DISABLE_ENV = "BEVLAB_NO_PLUGINS"
 BUILTIN_MODULES: tuple[str, ...] = (
     "bevlab.models",
     "bevlab.data",
+    "bevlab.data.nuscenes",
     "bevlab.tasks",
 )
 """Modules that define bevlab's own components; imported so that their classes resolve by short name."""

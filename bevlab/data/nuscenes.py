@@ -255,16 +255,24 @@ class NuScenesDataModule(BEVDataModule):
             ``<dataroot>-labels/<version>``.
         split: ``pon`` (PON's 698/148 scenes), ``official`` (nuscenes-devkit; mini_train/mini_val on v1.0-mini),
             ``synthetic`` (``<dataroot>/<version>/bevlab_split.json``), or ``auto``: synthetic when that file
-            exists, else pon on v1.0-trainval, else official. ``train_scenes``/``val_scenes`` override it.
+            exists, else pon on v1.0-trainval, else official.
+        train_scenes: explicit training scene names (override the split's).
+        val_scenes: explicit validation scene names (override the split's).
         camera: the camera of the clips.
         image_size: (H, W) the images are resized to (K scaled to match).
-        train_num_frames, train_ref_index, train_gap: training clips (paper: 4 frames, one past, gap 1-3 drawn
-            per interval).
-        eval_num_frames, eval_ref_index, eval_gap: validation/test clips (paper: 5 frames, one past, gap 3).
+        train_num_frames: frames of a training clip (paper: 4).
+        train_ref_index: index of the reference frame in a training clip (paper: 1, one past frame).
+        train_gap: (min, max) keyframes between consecutive training frames, drawn per interval (paper: 1-3).
+        eval_num_frames: frames of a validation/test clip (paper: 5).
+        eval_ref_index: index of the reference frame in an evaluation clip (paper: 1).
+        eval_gap: (min, max) gap of evaluation clips; keep min == max for deterministic evaluation (paper: 3).
         image_label_stride: image-level labels are at ``image_size / stride`` (rounded up).
-        classes: ``static`` (6 static classes + occlusion), ``static_object`` (PON's 14) or a list of names.
-        batch_size, num_workers, pin_memory: DataLoader settings.
-        augment: photometric jitter of training clips, identical for all frames of a clip.
+        classes: ``static`` (6 static classes + occlusion), ``static_object`` (PON's 14) or a list of names
+            (channel order: static classes, objects, occlusion).
+        batch_size: clips per batch.
+        num_workers: DataLoader worker processes.
+        pin_memory: pin batches in page-locked memory (for GPU training).
+        augment: photometric jitter of training clips, identical for all frames of a clip (kornia).
         jitter: (brightness, contrast, saturation, hue) strengths of that jitter.
         label_format: ``auto`` (detect), ``bevlab`` or ``pon``.
     """
