@@ -145,8 +145,11 @@ def write_dataset(
     image_hw: tuple[int, int] = (90, 160),
     cameras: Sequence[str] = ("CAM_FRONT",),
     pitch: float = 0.0,
+    photo_like: bool = False,
 ) -> Path:
-    """Write the dataset; ``maps`` = {location: {expansion layer: [world polygons]}}. Returns ``root``."""
+    """Write the dataset; ``maps`` = {location: {expansion layer: [world polygons]}}. Returns ``root``.
+
+    Images are random noise, or with ``photo_like`` smooth textures that compress and decode like photos."""
     root = Path(root)
     tables: dict[str, list] = {name: [] for name in (
         "category", "attribute", "visibility", "instance", "sensor", "calibrated_sensor", "ego_pose", "log",
@@ -209,7 +212,13 @@ def write_dataset(
                 else:
                     fname = f"samples/{ch}/{scene.name}__{ch}__{t_us}.jpg"
                     (root / fname).parent.mkdir(parents=True, exist_ok=True)
-                    img = rng.integers(0, 255, (*image_hw, 3), dtype=np.uint8)
+                    if photo_like:
+                        yy, xx = np.mgrid[: image_hw[0], : image_hw[1]] / 40.0
+                        phase = rng.uniform(0, 6, 3)
+                        img = np.stack([np.sin(xx + p) * np.cos(yy * 0.7 + p) for p in phase], axis=-1)
+                        img = (127 + 90 * img + rng.normal(0, 6, img.shape)).clip(0, 255).astype(np.uint8)
+                    else:
+                        img = rng.integers(0, 255, (*image_hw, 3), dtype=np.uint8)
                     cv2.imwrite(str(root / fname), img)
                     h, w = image_hw
                     fmt = "jpg"

@@ -46,8 +46,15 @@ def prepare(*args: str) -> int:
 
 
 def test_parallel_run_manifest_resume_and_repair(data, tmp_path, capsys):
+    # a single-process run first: its torch thread pool must not hang the forked workers of the next run
+    single = tmp_path / "single"
+    assert prepare("--dataroot", str(data), "--version", "v1.0-mini", "--out", str(single)) == 0
     out = tmp_path / "labels"
-    assert prepare("--dataroot", str(data), "--version", "v1.0-mini", "--out", str(out), "--workers", "2") == 0
+    signal.alarm(120)
+    try:
+        assert prepare("--dataroot", str(data), "--version", "v1.0-mini", "--out", str(out), "--workers", "2") == 0
+    finally:
+        signal.alarm(0)
     files = snapshot(out)
     assert len(files) == 2 * 3 * 4
     manifest = read_manifest(out)
@@ -56,10 +63,7 @@ def test_parallel_run_manifest_resume_and_repair(data, tmp_path, capsys):
     stats = read_stats(out)
     assert sorted(stats) == ["scene-0001", "scene-0002", "scene-0003"]
     assert stats["scene-0002"]["CAM_FRONT"].samples == 4
-    # a single-process run writes the same bytes
-    single = tmp_path / "single"
-    assert prepare("--dataroot", str(data), "--version", "v1.0-mini", "--out", str(single)) == 0
-    assert snapshot(single) == files
+    assert snapshot(single) == files  # the single-process run wrote the same bytes
     # resume: nothing to write; a damaged and a missing file are regenerated identically
     victim, gone = sorted((out / "pon").glob("*.png"))[:2]
     victim.write_bytes(victim.read_bytes()[:40])

@@ -298,6 +298,14 @@ def _process_scene_in_worker(args: tuple[str, _Job]) -> SceneResult:
     return process_scene(*args)
 
 
+def _init_worker() -> None:
+    # a forked child must not enter the OpenMP thread team its parent started (it would hang); the work is
+    # parallel over processes anyway
+    import torch
+
+    torch.set_num_threads(1)
+
+
 # ------------------------------------------------------------------------------------------- the command
 @dataclass
 class PrepareReport:
@@ -436,7 +444,7 @@ def _run(names: list[str], job: _Job, workers: int, progress: bool) -> list[Scen
                 bar.advance(task)
         else:
             method = "fork" if "fork" in mp.get_all_start_methods() else None
-            with mp.get_context(method).Pool(min(workers, len(names))) as pool:
+            with mp.get_context(method).Pool(min(workers, len(names)), initializer=_init_worker) as pool:
                 for r in pool.imap_unordered(_process_scene_in_worker, [(n, job) for n in names]):
                     results.append(r)
                     bar.advance(task)
