@@ -181,7 +181,7 @@ def load_image(path: str, stored_hw: tuple[int, int], size_hw: tuple[int, int]) 
         raise ValueError(f"image {path} is missing or unreadable")
     if bgr.shape[:2] != tuple(size_hw):
         bgr = cv2.resize(bgr, (size_hw[1], size_hw[0]), interpolation=cv2.INTER_AREA)
-    return bgr[..., ::-1]
+    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
 
 
 # ---------------------------------------------------------------------------------------------- the dataset

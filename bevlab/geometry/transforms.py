@@ -48,7 +48,8 @@ def rigid(rotation: ArrayLike, translation: ArrayLike) -> torch.Tensor:
     r, t = _as_f64(rotation), _as_f64(translation)
     if r.shape[-2:] != (3, 3) or t.shape[-1] != 3:
         raise ValueError(f"rigid: expected (..., 3, 3) and (..., 3), got {tuple(r.shape)} and {tuple(t.shape)}")
-    batch = torch.broadcast_shapes(r.shape[:-2], t.shape[:-1])
+    # numpy's broadcast_shapes: torch's imports sympy on first use (about a second per process)
+    batch = np.broadcast_shapes(tuple(r.shape[:-2]), tuple(t.shape[:-1]))
     out = torch.zeros(*batch, 4, 4, dtype=torch.float64)
     out[..., :3, :3] = r
     out[..., :3, 3] = t

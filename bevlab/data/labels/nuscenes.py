@@ -404,7 +404,14 @@ def prepare_nuscenes(
     for loc in sorted({nusc.get("log", s["log_token"])["location"] for s in nusc.scene if s["name"] in names}):
         _maps_for(loc, job)
 
-    results = _run(names, job, workers, progress)
+    import torch
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # tiny tensors: extra threads only contend (100x slower on a loaded machine)
+    try:
+        results = _run(names, job, workers, progress)
+    finally:
+        torch.set_num_threads(threads)
 
     stats = read_stats(out)
     for r in results:

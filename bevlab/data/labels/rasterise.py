@@ -20,7 +20,6 @@ from collections.abc import Iterable
 import numpy as np
 import shapely
 from shapely.geometry.base import BaseGeometry
-from shapely.geometry.polygon import orient
 
 from bevlab.geometry import BEVGrid
 
@@ -38,17 +37,23 @@ def _polygon_parts(geometries: Iterable[BaseGeometry]) -> list[shapely.Polygon]:
     return parts
 
 
+def _signed_area(ring: np.ndarray) -> float:
+    x, z = ring[:, 0], ring[:, 1]
+    return 0.5 * float(np.dot(x[:-1], z[1:]) - np.dot(x[1:], z[:-1]))
+
+
 def ring_edges(geometries: Iterable[BaseGeometry]) -> np.ndarray:
     """Directed edges ``(n, 4)`` = ``(x0, z0, x1, z1)`` of every ring, exteriors CCW and holes CW."""
-    parts = _polygon_parts(geometries)
-    if not parts:
-        return np.zeros((0, 4))
-    rings: list[np.ndarray] = []
-    for poly in parts:
-        poly = orient(poly, sign=1.0)
-        rings.append(np.asarray(poly.exterior.coords)[:, :2])
-        rings.extend(np.asarray(hole.coords)[:, :2] for hole in poly.interiors)
-    edges = [np.concatenate([r[:-1], r[1:]], axis=1) for r in rings if len(r) >= 4]
+    edges: list[np.ndarray] = []
+    for poly in _polygon_parts(geometries):
+        rings = [(np.asarray(poly.exterior.coords)[:, :2], 1.0)]
+        rings += [(np.asarray(h.coords)[:, :2], -1.0) for h in poly.interiors]
+        for ring, sign in rings:
+            if len(ring) < 4:
+                continue
+            if _signed_area(ring) * sign < 0:
+                ring = ring[::-1]
+            edges.append(np.concatenate([ring[:-1], ring[1:]], axis=1))
     return np.concatenate(edges, axis=0) if edges else np.zeros((0, 4))
 
 
