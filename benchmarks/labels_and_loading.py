@@ -59,15 +59,19 @@ def build_dataset(root: Path, scenes: int, frames: int) -> Path:
 
 
 def bench_labels(dataroot: Path, version: str, work: Path) -> None:
-    from bevlab.data.labels.nuscenes import prepare_nuscenes
+    from bevlab.data.labels.nuscenes import load_nuscenes, prepare_nuscenes
 
+    t0 = time.perf_counter()
+    load_nuscenes(dataroot, version)
+    print(f"labels: loading the tables takes {time.perf_counter() - t0:.2f} s (once per run; not in the rates)")
+    prepare_nuscenes(dataroot, version, work / "warm-up", progress=False, scenes=[_scene_names(dataroot, version)[0]])
     for workers in (1, 2):
         out = work / f"labels-{workers}"
         shutil.rmtree(out, ignore_errors=True)
         r = prepare_nuscenes(dataroot, version, out, workers=workers, progress=False)
         rate = r.written / r.seconds
         print(f"labels: {r.written} camera keyframes, {workers} worker(s): {r.seconds:.2f} s -> {rate:.1f}/s "
-              f"({rate / workers:.1f}/s per core; includes loading the tables and maps)")
+              f"({rate / workers:.1f}/s per core; tables and maps already loaded)")
         t0 = time.perf_counter()
         r = prepare_nuscenes(dataroot, version, out, workers=workers, progress=False)
         print(f"labels: resume check of {r.kept} valid keyframes: {time.perf_counter() - t0:.2f} s")

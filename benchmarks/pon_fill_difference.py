@@ -1,7 +1,8 @@
 """How much bevlab's exact polygon fill differs from PON's generator.
 
 PON fills each polygon (clipped to the BEV patch) with ``cv2.fillConvexPoly`` on vertices rounded to cell
-indices, then fills each hole the same way with 0; boxes likewise. bevlab fills exactly (cell point inside,
+indices, then fills each hole the same way with 0; boxes likewise (another revision of PON's utilities uses
+``cv2.fillPoly``, a non-convex fill of the same rounded vertices: the last column). bevlab fills exactly (cell point inside,
 holes respected, :mod:`bevlab.data.labels.rasterise`). This script renders both ways and prints, per class, the
 IoU between them and the share of cells that differ, on the real fixture (when present) and on a built dataset
 with winding roads, islands, lanes and car parks.
@@ -31,27 +32,30 @@ from bevlab.geometry import BEVGrid  # noqa: E402
 GRID = BEVGrid()
 
 
-def _pon_fill(mask: np.ndarray, coords: np.ndarray, value: int) -> None:
+def _pon_fill(mask: np.ndarray, coords: np.ndarray, value: int, convex: bool = True) -> None:
     pts = ((np.asarray(coords)[:, :2] - [GRID.x_min, GRID.z_min]) / GRID.resolution).round().astype(np.int32)
-    cv2.fillConvexPoly(mask, pts, value)
+    if convex:
+        cv2.fillConvexPoly(mask, pts, value)
+    else:
+        cv2.fillPoly(mask, [pts], value)
 
 
-def pon_style(polys_bev) -> np.ndarray:
+def pon_style(polys_bev, convex: bool = True) -> np.ndarray:
     mask = np.zeros(GRID.shape, np.uint8)
     patch = shapely.box(GRID.x_min, GRID.z_min, GRID.x_max, GRID.z_max)
     for poly in polys_bev:
         clipped = poly.intersection(patch)
         for part in getattr(clipped, "geoms", [clipped]):
             if isinstance(part, shapely.Polygon) and not part.is_empty:
-                _pon_fill(mask, part.exterior.coords, 1)
+                _pon_fill(mask, part.exterior.coords, 1, convex)
                 for hole in part.interiors:
-                    _pon_fill(mask, hole.coords, 0)
+                    _pon_fill(mask, hole.coords, 0, convex)
     return mask.astype(bool)
 
 
 def compare(dataroot: Path, version: str, cameras=("CAM_FRONT",)) -> dict[str, list[int]]:
     nusc = load_nuscenes(dataroot, version)
-    counts: dict[str, list[int]] = defaultdict(lambda: [0, 0, 0])  # intersection, union, differing
+    counts: dict[str, list[int]] = defaultdict(lambda: [0, 0, 0, 0, 0])  # I, U, differing; I, U of fillPoly
     maps = {}
     for sample in nusc.sample:
         loc = nusc.get("log", nusc.get("scene", sample["scene_token"])["log_token"])["location"]
@@ -65,26 +69,29 @@ def compare(dataroot: Path, version: str, cameras=("CAM_FRONT",)) -> dict[str, l
             pairs = {}
             for name in PON_STATIC_CLASSES:
                 polys = [to_bev(p) for p in found.get(name, [])]
-                pairs[name] = (rasterise_polygons(polys, GRID), pon_style(polys))
+                pairs[name] = (rasterise_polygons(polys, GRID), pon_style(polys), pon_style(polys, convex=False))
             corners = frame.box_footprints @ a[:2, :2].T + a[:2, 2]
             names = np.array([c or "" for c in frame.box_classes])
             for name in OBJECT_CLASSES:
                 quads = corners[names == name]
-                pairs[name] = (rasterise_quads(quads, GRID), pon_style([shapely.Polygon(q) for q in quads]))
-            for name, (exact, pon) in pairs.items():
+                boxes = [shapely.Polygon(q) for q in quads]
+                pairs[name] = (rasterise_quads(quads, GRID), pon_style(boxes), pon_style(boxes, convex=False))
+            for name, (exact, pon, pon_nonconvex) in pairs.items():
                 c = counts[name]
                 c[0] += int((exact & pon).sum())
                 c[1] += int((exact | pon).sum())
                 c[2] += int((exact != pon).sum())
+                c[3] += int((exact & pon_nonconvex).sum())
+                c[4] += int((exact | pon_nonconvex).sum())
     return counts
 
 
 def report(title: str, counts: dict[str, list[int]], cells: int) -> None:
     print(f"\n{title}")
-    print(f"{'class':<22}{'IoU exact vs PON fill':>24}{'cells differing':>18}")
-    for name, (inter, union, diff) in counts.items():
+    print(f"{'class':<22}{'IoU vs fillConvexPoly':>22}{'cells differing':>17}{'IoU vs fillPoly':>17}")
+    for name, (inter, union, diff, inter2, union2) in counts.items():
         if union:
-            print(f"{name:<22}{inter / union:>24.3f}{diff / cells:>17.2%}")
+            print(f"{name:<22}{inter / union:>22.3f}{diff / cells:>17.2%}{inter2 / union2:>17.3f}")
 
 
 def main() -> None:
