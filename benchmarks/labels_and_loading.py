@@ -3,9 +3,9 @@
 Prints (1) ``bevlab prepare nuscenes`` camera keyframes per second per core (1 and 2 worker processes) and
 (2) the data module's clips per second at 448 x 800 with N = 5 frames, with 0 and 2 DataLoader workers.
 
-Default data: a nuScenes-format dataset written by tests/nuscenes_builder.py with real-sized inputs (1600 x 900
-photo-like JPEGs, 20,000-point sweeps, 40 boxes per keyframe, a winding road with holes, walkways, lanes and car
-parks). Pass --dataroot/--version (and --labels) to measure on real nuScenes instead.
+Default data: a nuScenes-format dataset written by tests/nuscenes_builder.py with real-sized inputs
+(1600 x 900 photo-like JPEGs, 20,000-point sweeps, 40 boxes per keyframe, a winding road with holes, walkways,
+lanes and car parks). Pass --dataroot/--version (and --labels) to measure on real nuScenes instead.
 
     PYTHONPATH=$PWD python benchmarks/labels_and_loading.py [--scenes 4 --frames 20 --clips 40]
 """
@@ -40,18 +40,36 @@ def build_dataset(root: Path, scenes: int, frames: int) -> Path:
     walk = centre.buffer(10.0, quad_segs=4).difference(centre.buffer(7.0, quad_segs=4))
     lanes = [centre.offset_curve(o).buffer(1.7, cap_style="flat") for o in (-3.5, 0.0, 3.5)]
     parks = [shapely.box(x, 12, x + 20, 30) for x in xs[::40]]
-    layers = {"drivable_area": [road], "walkway": list(getattr(walk, "geoms", [walk])), "lane": lanes,
-              "carpark_area": parks, "ped_crossing": [shapely.box(x, -7, x + 4, 7) for x in xs[::30]],
-              "road_segment": [centre.buffer(7.0, quad_segs=4)]}
-    cats = ["vehicle.car", "vehicle.truck", "human.pedestrian.adult", "movable_object.barrier",
-            "movable_object.trafficcone", "vehicle.emergency.police"]
+    layers = {
+        "drivable_area": [road],
+        "walkway": list(getattr(walk, "geoms", [walk])),
+        "lane": lanes,
+        "carpark_area": parks,
+        "ped_crossing": [shapely.box(x, -7, x + 4, 7) for x in xs[::30]],
+        "road_segment": [centre.buffer(7.0, quad_segs=4)],
+    }
+    cats = [
+        "vehicle.car",
+        "vehicle.truck",
+        "human.pedestrian.adult",
+        "movable_object.barrier",
+        "movable_object.trafficcone",
+        "vehicle.emergency.police",
+    ]
     data = []
     for k in range(scenes):
         fr = []
         for i in range(frames):
             x0 = 6.0 * (k * frames + i)
-            boxes = [Box((x0 + rng.uniform(0, 60), rng.uniform(-15, 15), 0.8), (1.8, 4.5, 1.6),
-                         rng.uniform(-3, 3), cats[j % len(cats)]) for j in range(40)]
+            boxes = [
+                Box(
+                    (x0 + rng.uniform(0, 60), rng.uniform(-15, 15), 0.8),
+                    (1.8, 4.5, 1.6),
+                    rng.uniform(-3, 3),
+                    cats[j % len(cats)],
+                )
+                for j in range(40)
+            ]
             pts = np.concatenate([rng.uniform([-40, -2, 1], [40, 2, 70], (20000, 3))])
             fr.append(Frame((x0, 8 * np.sin(x0 / 40.0)), 0.2 * np.cos(x0 / 40.0), boxes, pts))
         data.append(Scene(f"scene-{k + 1:04d}", fr))
@@ -63,15 +81,21 @@ def bench_labels(dataroot: Path, version: str, work: Path) -> None:
 
     t0 = time.perf_counter()
     load_nuscenes(dataroot, version)
-    print(f"labels: loading the tables takes {time.perf_counter() - t0:.2f} s (once per run; not in the rates)")
-    prepare_nuscenes(dataroot, version, work / "warm-up", progress=False, scenes=[_scene_names(dataroot, version)[0]])
+    print(
+        f"labels: loading the tables takes {time.perf_counter() - t0:.2f} s (once per run; not in the rates)"
+    )
+    prepare_nuscenes(
+        dataroot, version, work / "warm-up", progress=False, scenes=[_scene_names(dataroot, version)[0]]
+    )
     for workers in (1, 2):
         out = work / f"labels-{workers}"
         shutil.rmtree(out, ignore_errors=True)
         r = prepare_nuscenes(dataroot, version, out, workers=workers, progress=False)
         rate = r.written / r.seconds
-        print(f"labels: {r.written} camera keyframes, {workers} worker(s): {r.seconds:.2f} s -> {rate:.1f}/s "
-              f"({rate / workers:.1f}/s per core; tables and maps already loaded)")
+        print(
+            f"labels: {r.written} camera keyframes, {workers} worker(s): {r.seconds:.2f} s -> {rate:.1f}/s "
+            f"({rate / workers:.1f}/s per core; tables and maps already loaded)"
+        )
         t0 = time.perf_counter()
         r = prepare_nuscenes(dataroot, version, out, workers=workers, progress=False)
         print(f"labels: resume check of {r.kept} valid keyframes: {time.perf_counter() - t0:.2f} s")
@@ -83,9 +107,17 @@ def bench_loading(dataroot: Path, version: str, labels: Path, clips: int) -> Non
     torch.set_num_threads(1)
     scenes = _scene_names(dataroot, version)
     for workers in (0, 2):
-        dm = NuScenesDataModule(str(dataroot), version, labels=str(labels), image_size=(448, 800),
-                                eval_num_frames=5, batch_size=1, num_workers=workers, train_scenes=scenes,
-                                val_scenes=scenes)
+        dm = NuScenesDataModule(
+            str(dataroot),
+            version,
+            labels=str(labels),
+            image_size=(448, 800),
+            eval_num_frames=5,
+            batch_size=1,
+            num_workers=workers,
+            train_scenes=scenes,
+            val_scenes=scenes,
+        )
         loader = dm.val_dataloader()
         it = iter(loader)
         next(it)  # workers start, first batch
@@ -98,8 +130,10 @@ def bench_loading(dataroot: Path, version: str, labels: Path, clips: int) -> Non
                 break
             n += 1
         dt = time.perf_counter() - t0
-        print(f"loading: 448 x 800, N = 5, {workers} workers: {n} clips in {dt:.2f} s -> {n / dt:.1f} clips/s "
-              f"({n * 5 / dt:.0f} frames/s)")
+        print(
+            f"loading: 448 x 800, N = 5, {workers} workers: {n} clips in {dt:.2f} s -> {n / dt:.1f} clips/s "
+            f"({n * 5 / dt:.0f} frames/s)"
+        )
 
 
 def _scene_names(dataroot: Path, version: str) -> list[str]:
@@ -123,7 +157,9 @@ def main() -> None:
         if dataroot is None:
             t0 = time.perf_counter()
             dataroot = build_dataset(work / "data", args.scenes, args.frames)
-            print(f"built a {args.scenes} x {args.frames} keyframe dataset in {time.perf_counter() - t0:.1f} s")
+            print(
+                f"built a {args.scenes} x {args.frames} keyframe dataset in {time.perf_counter() - t0:.1f} s"
+            )
         bench_labels(dataroot, args.version, work)
         bench_loading(dataroot, args.version, args.labels or work / "labels-1", args.clips)
 

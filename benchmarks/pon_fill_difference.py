@@ -2,8 +2,9 @@
 
 PON fills each polygon (clipped to the BEV patch) with ``cv2.fillConvexPoly`` on vertices rounded to cell
 indices, then fills each hole the same way with 0; boxes likewise (another revision of PON's utilities uses
-``cv2.fillPoly``, a non-convex fill of the same rounded vertices: the last column). bevlab fills exactly (cell point inside,
-holes respected, :mod:`bevlab.data.labels.rasterise`). This script renders both ways and prints, per class, the
+``cv2.fillPoly``, a non-convex fill of the same rounded vertices: the last column). bevlab fills exactly
+(cell point inside, holes respected, :mod:`bevlab.data.labels.rasterise`). This script renders both ways and
+prints, per class, the
 IoU between them and the share of cells that differ, on the real fixture (when present) and on a built dataset
 with winding roads, islands, lanes and car parks.
 
@@ -64,12 +65,20 @@ def compare(dataroot: Path, version: str, cameras=("CAM_FRONT",)) -> dict[str, l
             sd = nusc.get("sample_data", sample["data"][cam])
             frame = camera_keyframe(nusc, sd, np.zeros((0, 3)))
             a = bev_from_world2d(frame.world_from_cam)
-            to_bev = lambda g: shapely.transform(g, lambda p: p @ a[:2, :2].T + a[:2, 2])  # noqa: E731
+            lin, off = a[:2, :2].T, a[:2, 2]
+
+            def to_bev(g, lin=lin, off=off):
+                return shapely.transform(g, lambda xy: xy @ lin + off)
+
             found = maps[loc].query(bev_patch_world(frame.world_from_cam, GRID))
             pairs = {}
             for name in PON_STATIC_CLASSES:
                 polys = [to_bev(p) for p in found.get(name, [])]
-                pairs[name] = (rasterise_polygons(polys, GRID), pon_style(polys), pon_style(polys, convex=False))
+                pairs[name] = (
+                    rasterise_polygons(polys, GRID),
+                    pon_style(polys),
+                    pon_style(polys, convex=False),
+                )
             corners = frame.box_footprints @ a[:2, :2].T + a[:2, 2]
             names = np.array([c or "" for c in frame.box_classes])
             for name in OBJECT_CLASSES:
@@ -97,14 +106,24 @@ def report(title: str, counts: dict[str, list[int]], cells: int) -> None:
 def main() -> None:
     fixture = Path(__file__).resolve().parents[2] / "shared" / "fixtures" / "nuscenes-real"
     if (fixture / "v1.0-mini").is_dir():
-        cams = ("CAM_FRONT", "CAM_FRONT_LEFT", "CAM_FRONT_RIGHT", "CAM_BACK_LEFT", "CAM_BACK_RIGHT", "CAM_BACK")
+        cams = (
+            "CAM_FRONT",
+            "CAM_FRONT_LEFT",
+            "CAM_FRONT_RIGHT",
+            "CAM_BACK_LEFT",
+            "CAM_BACK_RIGHT",
+            "CAM_BACK",
+        )
         report("real fixture (scene-0061, 6 cameras)", compare(fixture, "v1.0-mini", cams), 6 * 196 * 200)
     from benchmarks.labels_and_loading import build_dataset
 
     with tempfile.TemporaryDirectory() as tmp:
         root = build_dataset(Path(tmp) / "data", scenes=2, frames=10)
-        report("built dataset (winding road with islands, car parks, 40 boxes a keyframe; 20 keyframes)",
-               compare(root, "v1.0-mini"), 20 * 196 * 200)
+        report(
+            "built dataset (winding road with islands, car parks, 40 boxes a keyframe; 20 keyframes)",
+            compare(root, "v1.0-mini"),
+            20 * 196 * 200,
+        )
 
 
 if __name__ == "__main__":

@@ -20,7 +20,7 @@ LIGHTNING_COMMANDS: dict[str, str] = {
 
 COMMANDS: dict[str, tuple[str, str]] = {
     "plugins": ("bevlab.cli.plugins", "list every resolvable component per extension point and its package"),
-    "prepare": ("bevlab.cli.prepare", "generate BEV label folders of a dataset (bevlab prepare nuscenes ...)"),
+    "prepare": ("bevlab.cli.prepare", "generate the BEV label folders of a dataset (e.g. prepare nuscenes)"),
 }
 """bevlab's own commands: name -> (module with ``main(argv) -> int``, one-line help)."""
 

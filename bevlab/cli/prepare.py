@@ -26,17 +26,32 @@ class Dataset:
 def _nuscenes_arguments(parser: ArgumentParser) -> None:
     from bevlab.data.labels.nuscenes import CAMERA_NAMES
 
-    parser.add_argument("--dataroot", required=True, help="nuScenes dataroot (holds <version>/, maps/, samples/)")
-    parser.add_argument("--version", required=True, help="table folder, e.g. v1.0-trainval, v1.0-mini, v1.0-synth")
+    parser.add_argument(
+        "--dataroot", required=True, help="nuScenes dataroot (holds <version>/, maps/, samples/)"
+    )
+    parser.add_argument(
+        "--version", required=True, help="table folder, e.g. v1.0-trainval, v1.0-mini, v1.0-synth"
+    )
     parser.add_argument("--out", required=True, help="label folder to write (created; reruns resume)")
-    parser.add_argument("--cameras", nargs="+", default=["CAM_FRONT"],
-                        help=f"cameras to label (any of {' '.join(CAMERA_NAMES)})")
+    parser.add_argument(
+        "--cameras",
+        nargs="+",
+        default=["CAM_FRONT"],
+        help=f"cameras to label (any of {' '.join(CAMERA_NAMES)})",
+    )
     parser.add_argument("--workers", type=int, default=1, help="parallel processes over scenes")
     parser.add_argument("--scenes", nargs="+", default=None, help="only these scene names (default: all)")
-    parser.add_argument("--overwrite", action="store_true",
-                        help="rewrite label files that exist (default: keep every valid file)")
-    parser.add_argument("--check", type=int, default=0,
-                        help="render K samples (image, BEV labels, masks) to <out>/check/ for a person to look at")
+    parser.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="rewrite label files that exist (default: keep every valid file)",
+    )
+    parser.add_argument(
+        "--check",
+        type=int,
+        default=0,
+        help="render K samples (image, BEV labels, masks) to <out>/check/ for a person to look at",
+    )
     parser.add_argument("--no-progress", dest="progress", action="store_false", help="hide the progress bar")
 
 
@@ -55,16 +70,25 @@ def _nuscenes_run(cfg: Namespace) -> int:
         progress=cfg.progress,
     )
     rate = report.written / report.seconds if report.seconds > 0 else 0.0
-    log.info("%s: %d scenes, %d camera keyframes (%d written, %d kept) in %.1f s (%.1f written/s)",
-             report.out, report.scenes, report.samples, report.written, report.kept, report.seconds, rate)
+    log.info(
+        "%s: %d scenes, %d camera keyframes (%d written, %d kept) in %.1f s (%.1f written/s)",
+        report.out,
+        report.scenes,
+        report.samples,
+        report.written,
+        report.kept,
+        report.seconds,
+        rate,
+    )
     for path in report.check_files:
         log.info("check render: %s", path)
     return 0
 
 
 DATASETS: dict[str, Dataset] = {
-    "nuscenes": Dataset("nuScenes labels (PON's 14 classes + bevlab's static file)", _nuscenes_arguments,
-                        _nuscenes_run),
+    "nuscenes": Dataset(
+        "nuScenes labels (PON's 14 classes + bevlab's static file)", _nuscenes_arguments, _nuscenes_run
+    ),
 }
 """Datasets of ``bevlab prepare``: name -> options and runner."""
 

@@ -49,11 +49,15 @@ class ClipSampler:
         if not isinstance(self.num_frames, int) or self.num_frames < 1:
             raise ValueError(f"{self.name}_num_frames must be an integer >= 1, got {self.num_frames!r}")
         if not 0 <= self.ref_index < self.num_frames:
-            raise ValueError(f"{self.name}_ref_index must be in [0, {self.num_frames - 1}] for "
-                             f"{self.num_frames} frames, got {self.ref_index!r}")
+            raise ValueError(
+                f"{self.name}_ref_index must be in [0, {self.num_frames - 1}] for "
+                f"{self.num_frames} frames, got {self.ref_index!r}"
+            )
         gap = tuple(self.gap)
         if len(gap) != 2 or not all(isinstance(g, int) for g in gap) or not 0 <= gap[0] <= gap[1]:
-            raise ValueError(f"{self.name}_gap must be (min, max) integers with 0 <= min <= max, got {self.gap!r}")
+            raise ValueError(
+                f"{self.name}_gap must be (min, max) integers with 0 <= min <= max, got {self.gap!r}"
+            )
         object.__setattr__(self, "gap", gap)
 
     @property
@@ -61,7 +65,7 @@ class ClipSampler:
         return self.gap[0] == self.gap[1]
 
     def gaps(self, generator: torch.Generator | None = None) -> list[int]:
-        """``num_frames - 1`` gaps: fixed, or each drawn uniformly from ``gap`` (torch's RNG or ``generator``)."""
+        """``num_frames - 1`` gaps: fixed, or each drawn uniformly from ``gap`` (torch's RNG by default)."""
         lo, hi = self.gap
         if lo == hi:
             return [lo] * (self.num_frames - 1)

@@ -67,8 +67,11 @@ def resolve_classes(classes: str | Sequence[str]) -> tuple[tuple[str, ...], tupl
     unknown = [c for c in names if c not in known]
     if unknown or not names or len(set(names)) != len(names):
         raise ValueError(f"classes: {unknown or names} invalid (each once, from {', '.join(known)})")
-    return (tuple(c for c in names if c in STATIC_CLASSES), tuple(c for c in names if c in OBJECT_CLASSES),
-            OCCLUSION in names)
+    return (
+        tuple(c for c in names if c in STATIC_CLASSES),
+        tuple(c for c in names if c in OBJECT_CLASSES),
+        OCCLUSION in names,
+    )
 
 
 # ----------------------------------------------------------------------------------------------- the index
@@ -100,13 +103,15 @@ def index_scenes(nusc, camera: str, scenes: Sequence[str]) -> dict[str, list[Key
                 raise ValueError(f"camera {camera!r} missing in sample {sample['token']} of {name}")
             sd = nusc.get("sample_data", sample["data"][camera])
             calib = nusc.get("calibrated_sensor", sd["calibrated_sensor_token"])
-            records.append(KeyframeRecord(
-                token=sd["token"],
-                image=str(Path(nusc.dataroot) / sd["filename"]),
-                image_hw=(int(sd["height"]), int(sd["width"])),
-                intrinsics=np.asarray(calib["camera_intrinsic"], dtype=np.float64),
-                world_from_cam=world_from_sensor(nusc, sd),
-            ))
+            records.append(
+                KeyframeRecord(
+                    token=sd["token"],
+                    image=str(Path(nusc.dataroot) / sd["filename"]),
+                    image_hw=(int(sd["height"]), int(sd["width"])),
+                    intrinsics=np.asarray(calib["camera_intrinsic"], dtype=np.float64),
+                    world_from_cam=world_from_sensor(nusc, sd),
+                )
+            )
         out[name] = records
     return out
 
@@ -122,13 +127,22 @@ class LabelReader:
     unmapped boxes, so the FOV setting cannot separate them).
     """
 
-    def __init__(self, folder: str | Path, fmt: str, static: Sequence[str], objects: Sequence[str],
-                 occlusion: bool, grid: BEVGrid) -> None:
+    def __init__(
+        self,
+        folder: str | Path,
+        fmt: str,
+        static: Sequence[str],
+        objects: Sequence[str],
+        occlusion: bool,
+        grid: BEVGrid,
+    ) -> None:
         if fmt == "pon":
             missing = [c for c in static if c not in PON_STATIC_CLASSES] + ([OCCLUSION] if occlusion else [])
             if missing:
-                raise ValueError(f"classes {missing} are not in PON-generated label folders ({folder}); "
-                                 f"use classes=static_object or labels made by 'bevlab prepare nuscenes'")
+                raise ValueError(
+                    f"classes {missing} are not in PON-generated label folders ({folder}); "
+                    f"use classes=static_object or labels made by 'bevlab prepare nuscenes'"
+                )
         self.folder, self.fmt, self.grid = Path(folder), fmt, grid
         self.static, self.objects, self.occlusion = tuple(static), tuple(objects), occlusion
 
@@ -139,17 +153,30 @@ class LabelReader:
             bits = decode_bits(read_label(self.folder / f"{record.token}.png", shape), PON_IGNORE_BIT + 1)
             chans = [bits[PON_NUSCENES_CLASSES.index(c)] for c in (*self.static, *self.objects)]
             fov = horizontal_fov_mask(record.intrinsics, record.image_hw[1], self.grid)
-            return {"labels": np.stack(chans), "fov": fov, "visible": fov & ~bits[PON_IGNORE_BIT],
-                    "valid": np.ones(shape, dtype=bool)}
-        bits = decode_bits(read_label(self.folder / BEVLAB_DIR / f"{record.token}.png", shape), BIT_UNMAPPED + 1)
+            return {
+                "labels": np.stack(chans),
+                "fov": fov,
+                "visible": fov & ~bits[PON_IGNORE_BIT],
+                "valid": np.ones(shape, dtype=bool),
+            }
+        bits = decode_bits(
+            read_label(self.folder / BEVLAB_DIR / f"{record.token}.png", shape), BIT_UNMAPPED + 1
+        )
         chans = [bits[STATIC_CLASSES.index(c)] for c in self.static]
         if self.objects:
-            pon = decode_bits(read_label(self.folder / PON_DIR / f"{record.token}.png", shape), PON_IGNORE_BIT)
+            pon = decode_bits(
+                read_label(self.folder / PON_DIR / f"{record.token}.png", shape), PON_IGNORE_BIT
+            )
             chans += [pon[PON_NUSCENES_CLASSES.index(c)] for c in self.objects]
         fov, occluded = bits[BIT_FOV], bits[BIT_OCCLUDED]
         if self.occlusion:
             chans.append(occluded & fov)
-        return {"labels": np.stack(chans), "fov": fov, "visible": fov & ~occluded, "valid": ~bits[BIT_UNMAPPED]}
+        return {
+            "labels": np.stack(chans),
+            "fov": fov,
+            "visible": fov & ~occluded,
+            "valid": ~bits[BIT_UNMAPPED],
+        }
 
     def path(self, token: str) -> Path:
         return self.folder / (f"{token}.png" if self.fmt == "pon" else f"{BEVLAB_DIR}/{token}.png")
@@ -161,8 +188,10 @@ def detect_label_format(folder: Path) -> str:
         return "bevlab"
     if folder.is_dir() and next(folder.glob("*.png"), None) is not None:
         return "pon"
-    raise ValueError(f"labels {folder}: neither a bevlab label folder (no {MANIFEST}) nor a PON label folder "
-                     f"(no <token>.png files)")
+    raise ValueError(
+        f"labels {folder}: neither a bevlab label folder (no {MANIFEST}) nor a PON label folder "
+        f"(no <token>.png files)"
+    )
 
 
 # ----------------------------------------------------------------------------------------------- images
@@ -171,9 +200,17 @@ def load_image(path: str, stored_hw: tuple[int, int], size_hw: tuple[int, int]) 
     when that still exceeds the target (faster, and pixel edges still map to pixel edges)."""
     sh, sw = stored_hw
     flag = cv2.IMREAD_COLOR
-    for factor, reduced in ((8, cv2.IMREAD_REDUCED_COLOR_8), (4, cv2.IMREAD_REDUCED_COLOR_4),
-                            (2, cv2.IMREAD_REDUCED_COLOR_2)):
-        if sh % factor == 0 and sw % factor == 0 and sh // factor >= size_hw[0] and sw // factor >= size_hw[1]:
+    for factor, reduced in (
+        (8, cv2.IMREAD_REDUCED_COLOR_8),
+        (4, cv2.IMREAD_REDUCED_COLOR_4),
+        (2, cv2.IMREAD_REDUCED_COLOR_2),
+    ):
+        if (
+            sh % factor == 0
+            and sw % factor == 0
+            and sh // factor >= size_hw[0]
+            and sw // factor >= size_hw[1]
+        ):
             flag = reduced
             break
     bgr = cv2.imread(path, flag)
@@ -188,14 +225,24 @@ def load_image(path: str, stored_hw: tuple[int, int], size_hw: tuple[int, int]) 
 class NuScenesClips(Dataset):
     """Clips of one split: item ``i`` is the clip whose reference is the ``i``-th keyframe (scene order)."""
 
-    def __init__(self, scenes: dict[str, list[KeyframeRecord]], sampler: ClipSampler, reader: LabelReader,
-                 image_size: tuple[int, int], image_label_stride: int, augment: torch.nn.Module | None = None):
+    def __init__(
+        self,
+        scenes: dict[str, list[KeyframeRecord]],
+        sampler: ClipSampler,
+        reader: LabelReader,
+        image_size: tuple[int, int],
+        image_label_stride: int,
+        augment: torch.nn.Module | None = None,
+    ):
         self.scenes = scenes
         self.names = list(scenes)
         self.items = [(s, p) for s, name in enumerate(self.names) for p in range(len(scenes[name]))]
         self.sampler, self.reader = sampler, reader
         self.image_size = tuple(image_size)
-        self.label_hw = (-(-self.image_size[0] // image_label_stride), -(-self.image_size[1] // image_label_stride))
+        self.label_hw = (
+            -(-self.image_size[0] // image_label_stride),
+            -(-self.image_size[1] // image_label_stride),
+        )
         self.augment = augment
 
     def __len__(self) -> int:
@@ -212,8 +259,9 @@ class NuScenesClips(Dataset):
         images = images.permute(0, 3, 1, 2).float().div_(255.0)  # t 3 h w
         if self.augment is not None:
             images = self.augment(images).clamp_(0.0, 1.0)
-        intrinsics = torch.stack([scale_intrinsics(torch.from_numpy(r.intrinsics), r.image_hw, (h, w))
-                                  for r in records])  # t 3 3
+        intrinsics = torch.stack(
+            [scale_intrinsics(torch.from_numpy(r.intrinsics), r.image_hw, (h, w)) for r in records]
+        )  # t 3 3
         world_from_cam = torch.from_numpy(np.stack([r.world_from_cam for r in records]))  # t 4 4
         labels = [self.reader.read(r) for r in records]
         ref_labels = labels[self.sampler.ref_index]
@@ -235,10 +283,13 @@ class NuScenesClips(Dataset):
 
     def _image_labels(self, labels: list[dict], intrinsics: torch.Tensor, world_from_cam: torch.Tensor):
         """Every frame's own BEV labels (and validity) warped into its image plane (nearest)."""
-        bev = torch.from_numpy(np.stack([np.concatenate([lab["labels"], lab["valid"][None]]) for lab in labels]))
+        bev = torch.from_numpy(
+            np.stack([np.concatenate([lab["labels"], lab["valid"][None]]) for lab in labels])
+        )
         homographies = img_from_bev(intrinsics, invert_rigid(world_from_cam), world_from_cam)  # t 3 3
-        warped, hit = warp_bev_to_image(bev.float(), homographies, self.reader.grid, self.image_size,
-                                        self.label_hw, mode="nearest")
+        warped, hit = warp_bev_to_image(
+            bev.float(), homographies, self.reader.grid, self.image_size, self.label_hw, mode="nearest"
+        )
         warped = warped > 0.5
         return warped[:, :-1], hit & warped[:, -1:]
 
@@ -253,9 +304,9 @@ class NuScenesDataModule(BEVDataModule):
         version: table folder (``v1.0-trainval``, ``v1.0-mini``, ``v1.0-synth``).
         labels: label folder (``bevlab prepare nuscenes --out``, or a folder made by PON's generator); default
             ``<dataroot>-labels/<version>``.
-        split: ``pon`` (PON's 698/148 scenes), ``official`` (nuscenes-devkit; mini_train/mini_val on v1.0-mini),
-            ``synthetic`` (``<dataroot>/<version>/bevlab_split.json``), or ``auto``: synthetic when that file
-            exists, else pon on v1.0-trainval, else official.
+        split: ``pon`` (PON's 698/148 scenes), ``official`` (nuscenes-devkit; mini_train/mini_val on
+            v1.0-mini), ``synthetic`` (``<dataroot>/<version>/bevlab_split.json``), or ``auto``: synthetic
+            when that file exists, else pon on v1.0-trainval, else official.
         train_scenes: explicit training scene names (override the split's).
         val_scenes: explicit validation scene names (override the split's).
         camera: the camera of the clips.
@@ -316,8 +367,10 @@ class NuScenesDataModule(BEVDataModule):
         if not isinstance(num_workers, int) or num_workers < 0:
             raise ValueError(f"num_workers must be an integer >= 0, got {num_workers!r}")
         if len(tuple(jitter)) != 4 or min(jitter) < 0:
-            raise ValueError(f"jitter must be 4 non-negative strengths (brightness, contrast, saturation, hue), "
-                             f"got {jitter!r}")
+            raise ValueError(
+                f"jitter must be 4 non-negative strengths (brightness, contrast, saturation, hue), "
+                f"got {jitter!r}"
+            )
         for name, scenes in (("train_scenes", train_scenes), ("val_scenes", val_scenes)):
             if scenes is not None and not scenes:
                 raise ValueError(f"{name}: give at least one scene name (or leave it unset)")
@@ -325,7 +378,9 @@ class NuScenesDataModule(BEVDataModule):
         self.eval_clips = ClipSampler(eval_num_frames, eval_ref_index, tuple(eval_gap), name="eval")
         self.static_classes, self.object_classes, self.predict_occlusion = resolve_classes(classes)
         if label_format == "pon":
-            LabelReader("(pon)", "pon", self.static_classes, self.object_classes, self.predict_occlusion, BEVGrid())
+            LabelReader(
+                "(pon)", "pon", self.static_classes, self.object_classes, self.predict_occlusion, BEVGrid()
+            )
         self.grid = BEVGrid()
         self.dataroot, self.version, self.camera = Path(dataroot), version, camera
         self.labels_dir = Path(labels) if labels else default_labels(dataroot, version)
@@ -348,8 +403,10 @@ class NuScenesDataModule(BEVDataModule):
             try:
                 from bevlab.data.synth import generate
             except ImportError as err:
-                raise ValueError(f"dataroot {self.dataroot} does not exist and the synthetic world generator "
-                                 f"is not available ({err})") from err
+                raise ValueError(
+                    f"dataroot {self.dataroot} does not exist and the synthetic world generator "
+                    f"is not available ({err})"
+                ) from err
             log.info("generating the built-in synthetic world into %s (first use)", self.dataroot)
             generate(self.dataroot, "nuscenes", preset="small", seed=0, version=self.version)
         if self.is_default_synthetic and not (self.labels_dir / MANIFEST).is_file():
@@ -361,29 +418,43 @@ class NuScenesDataModule(BEVDataModule):
     def _label_format(self) -> str:
         if not self.labels_dir.is_dir():
             raise ValueError(
-                f"labels {self.labels_dir} do not exist: run 'bevlab prepare nuscenes --dataroot {self.dataroot} "
-                f"--version {self.version} --out {self.labels_dir} --cameras {self.camera}'")
+                f"labels {self.labels_dir} do not exist: run 'bevlab prepare nuscenes "
+                f"--dataroot {self.dataroot} --version {self.version} --out {self.labels_dir} "
+                f"--cameras {self.camera}'"
+            )
         fmt = detect_label_format(self.labels_dir) if self.label_format == "auto" else self.label_format
         if fmt == "bevlab":
             manifest = read_manifest(self.labels_dir)
             if manifest is None:
                 raise ValueError(f"labels {self.labels_dir} has no {MANIFEST} (label_format=bevlab)")
             if manifest.dataset_version != self.version:
-                raise ValueError(f"labels {self.labels_dir} were made for {manifest.dataset_version}, "
-                                 f"not version {self.version}")
+                raise ValueError(
+                    f"labels {self.labels_dir} were made for {manifest.dataset_version}, "
+                    f"not version {self.version}"
+                )
             if manifest.grid != self.grid:
                 raise ValueError(f"labels {self.labels_dir} use grid {manifest.grid}, not {self.grid}")
             if self.camera not in manifest.cameras:
-                raise ValueError(f"labels {self.labels_dir} hold cameras {manifest.cameras}, not {self.camera}: "
-                                 f"rerun bevlab prepare nuscenes with --cameras {self.camera}")
+                raise ValueError(
+                    f"labels {self.labels_dir} hold cameras {manifest.cameras}, not {self.camera}: "
+                    f"rerun bevlab prepare nuscenes with --cameras {self.camera}"
+                )
             if not manifest.complete:
-                log.warning("labels %s: the last 'bevlab prepare' run did not finish; missing files are errors",
-                            self.labels_dir)
+                log.warning(
+                    "labels %s: the last 'bevlab prepare' run did not finish; missing files are errors",
+                    self.labels_dir,
+                )
         return fmt
 
     def _reader(self) -> LabelReader:
-        return LabelReader(self.labels_dir, self._label_format(), self.static_classes, self.object_classes,
-                           self.predict_occlusion, self.grid)
+        return LabelReader(
+            self.labels_dir,
+            self._label_format(),
+            self.static_classes,
+            self.object_classes,
+            self.predict_occlusion,
+            self.grid,
+        )
 
     def split_scenes(self, available: Sequence[str] | None = None) -> dict[str, list[str]]:
         """Train and val scene names of the configured split (restricted to ``available`` when given)."""
@@ -395,8 +466,11 @@ class NuScenesDataModule(BEVDataModule):
                 split = "synthetic"
             else:
                 split = "pon" if self.version == "v1.0-trainval" else "official"
-        scenes = {"pon": pon_split, "official": lambda: official_split(self.version),
-                  "synthetic": lambda: synthetic_split(self.dataroot, self.version)}[split]()
+        scenes = {
+            "pon": pon_split,
+            "official": lambda: official_split(self.version),
+            "synthetic": lambda: synthetic_split(self.dataroot, self.version),
+        }[split]()
         if self.train_scenes is not None:
             scenes["train"] = list(self.train_scenes)
         if self.val_scenes is not None:
@@ -404,13 +478,19 @@ class NuScenesDataModule(BEVDataModule):
         if available is not None:
             present = set(available)
             for stage, names in scenes.items():
-                option = f"{stage}_scenes" if getattr(self, f"{stage}_scenes") is not None else f"split={split}"
+                option = (
+                    f"{stage}_scenes" if getattr(self, f"{stage}_scenes") is not None else f"split={split}"
+                )
                 missing = [n for n in names if n not in present]
                 if missing and option.endswith("_scenes"):
-                    raise ValueError(f"{option}: {', '.join(missing[:5])} not in {self.dataroot}/{self.version}")
+                    raise ValueError(
+                        f"{option}: {', '.join(missing[:5])} not in {self.dataroot}/{self.version}"
+                    )
                 scenes[stage] = [n for n in names if n in present]
                 if not scenes[stage]:
-                    raise ValueError(f"{option}: none of its {stage} scenes are in {self.dataroot}/{self.version}")
+                    raise ValueError(
+                        f"{option}: none of its {stage} scenes are in {self.dataroot}/{self.version}"
+                    )
         return scenes
 
     # ------------------------------------------------------------------------------------------- datasets
@@ -428,9 +508,11 @@ class NuScenesDataModule(BEVDataModule):
         index = index_scenes(nusc, self.camera, sorted(set(scenes["train"]) | set(scenes["val"])))
         missing = [r.token for recs in index.values() for r in recs if not reader.path(r.token).is_file()]
         if missing:
-            raise ValueError(f"labels {self.labels_dir} lack {len(missing)} of the keyframes used (e.g. "
-                             f"{reader.path(missing[0])}): run 'bevlab prepare nuscenes --dataroot {self.dataroot} "
-                             f"--version {self.version} --out {self.labels_dir} --cameras {self.camera}'")
+            raise ValueError(
+                f"labels {self.labels_dir} lack {len(missing)} of the keyframes used (e.g. "
+                f"{reader.path(missing[0])}): run 'bevlab prepare nuscenes --dataroot {self.dataroot} "
+                f"--version {self.version} --out {self.labels_dir} --cameras {self.camera}'"
+            )
         augment = None
         if self.augment:
             from kornia.augmentation import ColorJitter
@@ -439,21 +521,33 @@ class NuScenesDataModule(BEVDataModule):
             augment = ColorJitter(b, c, s, hue, p=1.0, same_on_batch=True)
         common = dict(reader=reader, image_size=self.image_size, image_label_stride=self.image_label_stride)
         self._datasets = {
-            "train": NuScenesClips({n: index[n] for n in scenes["train"]}, self.train_clips, augment=augment,
-                                   **common),
+            "train": NuScenesClips(
+                {n: index[n] for n in scenes["train"]}, self.train_clips, augment=augment, **common
+            ),
             "val": NuScenesClips({n: index[n] for n in scenes["val"]}, self.eval_clips, **common),
         }
-        log.info("nuScenes clips: %d train, %d val (%s, %s, labels %s)", len(self._datasets["train"]),
-                 len(self._datasets["val"]), self.version, self.camera, reader.fmt)
+        log.info(
+            "nuScenes clips: %d train, %d val (%s, %s, labels %s)",
+            len(self._datasets["train"]),
+            len(self._datasets["val"]),
+            self.version,
+            self.camera,
+            reader.fmt,
+        )
 
     def dataset(self, stage: Literal["train", "val"]) -> NuScenesClips:
         self.setup()
         return self._datasets[stage]
 
     def _loader(self, stage: str, shuffle: bool) -> DataLoader:
-        return DataLoader(self.dataset(stage), batch_size=self.batch_size, shuffle=shuffle,
-                          num_workers=self.num_workers, pin_memory=self.pin_memory,
-                          persistent_workers=self.num_workers > 0)
+        return DataLoader(
+            self.dataset(stage),
+            batch_size=self.batch_size,
+            shuffle=shuffle,
+            num_workers=self.num_workers,
+            pin_memory=self.pin_memory,
+            persistent_workers=self.num_workers > 0,
+        )
 
     def train_dataloader(self) -> DataLoader:
         return self._loader("train", shuffle=True)
@@ -483,8 +577,10 @@ class NuScenesDataModule(BEVDataModule):
                 stats = read_stats(self.labels_dir)
                 total = total_stats(stats, train, self.camera)
                 if total.samples == 0:
-                    raise ValueError(f"labels {self.labels_dir}/stats.json has no statistics of the training "
-                                     f"scenes for {self.camera}")
+                    raise ValueError(
+                        f"labels {self.labels_dir}/stats.json has no statistics of the training "
+                        f"scenes for {self.camera}"
+                    )
                 freqs = total.frequencies()
             else:
                 freqs = self._scan_frequencies("train")
@@ -502,8 +598,16 @@ class NuScenesDataModule(BEVDataModule):
                 lab = ds.reader.read(r)
                 positive += (lab["labels"] & lab["visible"]).sum(axis=(1, 2))
                 cells += int(lab["visible"].sum())
-        return dict(zip(self.class_names, positive / max(cells, 1)))
+        return dict(zip(self.class_names, positive / max(cells, 1), strict=False))
 
 
-__all__ = ["KeyframeRecord", "LabelReader", "NuScenesClips", "NuScenesDataModule", "default_labels",
-           "index_scenes", "load_image", "resolve_classes"]
+__all__ = [
+    "KeyframeRecord",
+    "LabelReader",
+    "NuScenesClips",
+    "NuScenesDataModule",
+    "default_labels",
+    "index_scenes",
+    "load_image",
+    "resolve_classes",
+]

@@ -22,18 +22,37 @@ REPO = Path(__file__).resolve().parents[2]
 
 
 def build(root: Path, scenes: int = 3, frames: int = 4) -> Path:
-    road = shapely.Polygon([(-20, -6), (600, -6), (600, 6), (-20, 6)], [[(60, -2), (70, -2), (70, 2), (60, 2)]])
-    data = [Scene(f"scene-{k + 1:04d}", [Frame((i * 4.0, 0.3 * k), 0.02 * i,
-                                                [Box((15 + i, 2.5, 0.8), (1.8, 4.5, 1.6), 0.2),
-                                                 Box((25, -3, 0.5), (0.6, 0.8, 1.0), 0, "human.pedestrian.stroller")])
-                                          for i in range(frames)]) for k in range(scenes)]
-    return write_dataset(root, data, {"singapore-onenorth": {"drivable_area": [road],
-                                                             "walkway": [shapely.box(0, 6, 600, 9)]}})
+    road = shapely.Polygon(
+        [(-20, -6), (600, -6), (600, 6), (-20, 6)], [[(60, -2), (70, -2), (70, 2), (60, 2)]]
+    )
+    data = [
+        Scene(
+            f"scene-{k + 1:04d}",
+            [
+                Frame(
+                    (i * 4.0, 0.3 * k),
+                    0.02 * i,
+                    [
+                        Box((15 + i, 2.5, 0.8), (1.8, 4.5, 1.6), 0.2),
+                        Box((25, -3, 0.5), (0.6, 0.8, 1.0), 0, "human.pedestrian.stroller"),
+                    ],
+                )
+                for i in range(frames)
+            ],
+        )
+        for k in range(scenes)
+    ]
+    return write_dataset(
+        root, data, {"singapore-onenorth": {"drivable_area": [road], "walkway": [shapely.box(0, 6, 600, 9)]}}
+    )
 
 
 def snapshot(folder: Path) -> dict[str, bytes]:
-    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*"))
-            if p.is_file() and p.parent.name in ("pon", "bevlab")}
+    return {
+        str(p.relative_to(folder)): p.read_bytes()
+        for p in sorted(folder.rglob("*"))
+        if p.is_file() and p.parent.name in ("pon", "bevlab")
+    }
 
 
 @pytest.fixture(scope="module")
@@ -52,7 +71,10 @@ def test_parallel_run_manifest_resume_and_repair(data, tmp_path, capsys):
     out = tmp_path / "labels"
     signal.alarm(120)
     try:
-        assert prepare("--dataroot", str(data), "--version", "v1.0-mini", "--out", str(out), "--workers", "2") == 0
+        assert (
+            prepare("--dataroot", str(data), "--version", "v1.0-mini", "--out", str(out), "--workers", "2")
+            == 0
+        )
     finally:
         signal.alarm(0)
     files = snapshot(out)
@@ -79,19 +101,42 @@ def test_parallel_run_manifest_resume_and_repair(data, tmp_path, capsys):
 
 def test_subset_of_scenes_cameras_and_check(data, tmp_path):
     out = tmp_path / "labels"
-    assert prepare("--dataroot", str(data), "--version", "v1.0-mini", "--out", str(out),
-                   "--scenes", "scene-0002", "--check", "2") == 0
+    assert (
+        prepare(
+            "--dataroot",
+            str(data),
+            "--version",
+            "v1.0-mini",
+            "--out",
+            str(out),
+            "--scenes",
+            "scene-0002",
+            "--check",
+            "2",
+        )
+        == 0
+    )
     assert len(list((out / "bevlab").glob("*.png"))) == 4
     checks = sorted((out / "check").glob("*.png"))
     assert len(checks) == 2 and cv2.imread(str(checks[0])).shape[2] == 3
-    assert prepare("--dataroot", str(data), "--version", "v1.0-mini", "--out", str(out), "--scenes", "scene-0001") == 0
+    assert (
+        prepare(
+            "--dataroot", str(data), "--version", "v1.0-mini", "--out", str(out), "--scenes", "scene-0001"
+        )
+        == 0
+    )
     assert read_manifest(out).scenes == ["scene-0001", "scene-0002"]
     assert sorted(read_stats(out)) == ["scene-0001", "scene-0002"]
 
 
 def test_refuses_to_mix_and_names_bad_options(data, tmp_path, capsys):
     out = tmp_path / "labels"
-    assert prepare("--dataroot", str(data), "--version", "v1.0-mini", "--out", str(out), "--scenes", "scene-0001") == 0
+    assert (
+        prepare(
+            "--dataroot", str(data), "--version", "v1.0-mini", "--out", str(out), "--scenes", "scene-0001"
+        )
+        == 0
+    )
     manifest = json.loads((out / "manifest.json").read_text())
     manifest["dataset_version"] = "v1.0-trainval"
     (out / "manifest.json").write_text(json.dumps(manifest))
@@ -118,8 +163,20 @@ def test_killed_run_resumes_to_identical_bytes(tmp_path):
     assert prepare("--dataroot", str(data), "--version", "v1.0-mini", "--out", str(reference)) == 0
     expected = snapshot(reference)
     out = tmp_path / "labels"
-    cmd = [sys.executable, "-m", "bevlab", "prepare", "nuscenes", "--no-progress", "--dataroot", str(data),
-           "--version", "v1.0-mini", "--out", str(out)]
+    cmd = [
+        sys.executable,
+        "-m",
+        "bevlab",
+        "prepare",
+        "nuscenes",
+        "--no-progress",
+        "--dataroot",
+        str(data),
+        "--version",
+        "v1.0-mini",
+        "--out",
+        str(out),
+    ]
     env = {**os.environ, "PYTHONPATH": str(REPO)}
     stop_after = random.Random(os.getpid()).randint(1, 2 * 60 - 10)
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)

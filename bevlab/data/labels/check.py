@@ -39,7 +39,7 @@ def class_colours(names: Sequence[str]) -> np.ndarray:
 def composite(masks: np.ndarray, colours: np.ndarray, background: float = 1.0) -> np.ndarray:
     """``(h, w, 3)`` picture of overlapping ``(n, h, w)`` masks: each cell takes its last class's colour."""
     out = np.full((*masks.shape[1:], 3), background)
-    for mask, colour in zip(masks, colours):
+    for mask, colour in zip(masks, colours, strict=False):
         out[mask] = colour
     return out
 
@@ -73,8 +73,11 @@ def render_check(
     stack = torch.from_numpy(np.concatenate([static, objects]).astype(np.float32))[None]
     warped, valid = warp_bev_to_image(stack, hom, grid, (h, w), (h, w), mode="nearest")
     warped = warped[0].numpy() > 0.5
-    overlay = composite(np.concatenate([warped[: len(STATIC_CLASSES)], warped[len(STATIC_CLASSES):]]),
-                        np.concatenate([s_col, o_col]), background=np.nan)
+    overlay = composite(
+        np.concatenate([warped[: len(STATIC_CLASSES)], warped[len(STATIC_CLASSES) :]]),
+        np.concatenate([s_col, o_col]),
+        background=np.nan,
+    )
     painted = ~np.isnan(overlay[..., 0])
     picture = image.astype(np.float64) / 255.0
     picture[painted] = 0.5 * picture[painted] + 0.5 * overlay[painted]
@@ -96,12 +99,12 @@ def render_check(
         (masks, "FOV visible (green), occluded (red), unmapped (blue)", (), ()),
         (np.where(ignore[..., None], 0.3, 1.0) * np.ones(3), "PON ignore bit (dark)", (), ()),
     ]
-    for ax, (img, name, names, cols) in zip(axes[1:], panels):
+    for ax, (img, name, names, cols) in zip(axes[1:], panels, strict=False):
         ax.imshow(img, origin="lower", extent=extent, interpolation="nearest")
         ax.grid(False)
         ax.set_title(name, fontsize=9)
         ax.set_xlabel("x (m)")
-        for n, c in zip(names, cols):
+        for n, c in zip(names, cols, strict=False):
             ax.plot([], [], "s", color=c, label=n)
         if names:
             ax.legend(fontsize=6, loc="upper left", framealpha=0.7)
@@ -144,9 +147,18 @@ def render_checks(nusc, out: str | Path, tokens: Sequence[str], k: int, grid: BE
         calib = nusc.get("calibrated_sensor", sd["calibrated_sensor_token"])
         pon, bevlab = read_camera_labels(out, token, grid)
         scene = nusc.get("scene", nusc.get("sample", sd["sample_token"])["scene_token"])["name"]
-        paths.append(render_check(out / CHECK_DIR / f"{token}.png", bgr[..., ::-1].copy(),
-                                  np.asarray(calib["camera_intrinsic"]), world_from_sensor(nusc, sd), pon, bevlab,
-                                  grid, title=f"{scene}  {sd['channel']}  {token}"))
+        paths.append(
+            render_check(
+                out / CHECK_DIR / f"{token}.png",
+                bgr[..., ::-1].copy(),
+                np.asarray(calib["camera_intrinsic"]),
+                world_from_sensor(nusc, sd),
+                pon,
+                bevlab,
+                grid,
+                title=f"{scene}  {sd['channel']}  {token}",
+            )
+        )
     return paths
 
 

@@ -99,7 +99,9 @@ class Manifest:
                 bevlab_version=str(d.get("bevlab_version", "")),
             )
         except (KeyError, TypeError, ValueError) as err:
-            raise ValueError(f"{source} is not a bevlab label manifest ({type(err).__name__}: {err})") from err
+            raise ValueError(
+                f"{source} is not a bevlab label manifest ({type(err).__name__}: {err})"
+            ) from err
 
     def write(self, folder: str | Path) -> None:
         atomic_write_json(Path(folder) / MANIFEST, self.to_dict())
@@ -166,13 +168,21 @@ class SceneStats:
         self.occlusion_fov.add(other.occlusion_fov)
 
     def to_dict(self) -> dict[str, Any]:
-        return {"samples": self.samples, "pon": self.pon.to_dict(),
-                "static_visible": self.static_visible.to_dict(), "occlusion_fov": self.occlusion_fov.to_dict()}
+        return {
+            "samples": self.samples,
+            "pon": self.pon.to_dict(),
+            "static_visible": self.static_visible.to_dict(),
+            "occlusion_fov": self.occlusion_fov.to_dict(),
+        }
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> SceneStats:
-        return cls(int(d["samples"]), ClassCounts.from_dict(d["pon"]),
-                   ClassCounts.from_dict(d["static_visible"]), ClassCounts.from_dict(d["occlusion_fov"]))
+        return cls(
+            int(d["samples"]),
+            ClassCounts.from_dict(d["pon"]),
+            ClassCounts.from_dict(d["static_visible"]),
+            ClassCounts.from_dict(d["occlusion_fov"]),
+        )
 
     def frequencies(self) -> dict[str, float]:
         """Positive fraction per class: static classes on visible cells (bevlab file), objects on PON's
@@ -192,18 +202,27 @@ def read_stats(folder: str | Path) -> dict[str, dict[str, SceneStats]]:
     if not path.is_file():
         return {}
     data = json.loads(path.read_text())
-    return {scene: {cam: SceneStats.from_dict(s) for cam, s in cams.items()}
-            for scene, cams in data["scenes"].items()}
+    return {
+        scene: {cam: SceneStats.from_dict(s) for cam, s in cams.items()}
+        for scene, cams in data["scenes"].items()
+    }
 
 
 def write_stats(folder: str | Path, stats: Mapping[str, Mapping[str, SceneStats]]) -> None:
-    atomic_write_json(Path(folder) / STATS, {
-        "scenes": {scene: {cam: s.to_dict() for cam, s in sorted(cams.items())}
-                   for scene, cams in sorted(stats.items())},
-    })
+    atomic_write_json(
+        Path(folder) / STATS,
+        {
+            "scenes": {
+                scene: {cam: s.to_dict() for cam, s in sorted(cams.items())}
+                for scene, cams in sorted(stats.items())
+            },
+        },
+    )
 
 
-def total_stats(stats: Mapping[str, Mapping[str, SceneStats]], scenes: Iterable[str], camera: str) -> SceneStats:
+def total_stats(
+    stats: Mapping[str, Mapping[str, SceneStats]], scenes: Iterable[str], camera: str
+) -> SceneStats:
     """Sum of the statistics of ``scenes`` for ``camera`` (scenes without statistics are skipped)."""
     total = SceneStats()
     for scene in scenes:

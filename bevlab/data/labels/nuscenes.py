@@ -47,7 +47,12 @@ from bevlab.geometry import BEVGrid
 log = logging.getLogger("bevlab.prepare")
 
 CAMERA_NAMES: tuple[str, ...] = (
-    "CAM_FRONT", "CAM_FRONT_LEFT", "CAM_FRONT_RIGHT", "CAM_BACK_LEFT", "CAM_BACK_RIGHT", "CAM_BACK",
+    "CAM_FRONT",
+    "CAM_FRONT_LEFT",
+    "CAM_FRONT_RIGHT",
+    "CAM_BACK_LEFT",
+    "CAM_BACK_RIGHT",
+    "CAM_BACK",
 )
 LIDAR = "LIDAR_TOP"
 
@@ -184,14 +189,20 @@ def load_map_polygons(dataroot: str | Path, location: str) -> MapPolygons:
     """
     path = Path(dataroot) / "maps" / "expansion" / f"{location}.json"
     if not path.is_file():
-        raise ValueError(f"map expansion file {path} for location {location!r} does not exist "
-                         f"(download the nuScenes map expansion v1.3 into {path.parent})")
+        raise ValueError(
+            f"map expansion file {path} for location {location!r} does not exist "
+            f"(download the nuScenes map expansion v1.3 into {path.parent})"
+        )
     nusc_map = _tolerant_map_class()(str(dataroot), location)
     polygons: dict[str, list[shapely.Polygon]] = {}
     for name in STATIC_CLASSES:
         layer = NUSCENES_MAP_LAYERS[name]
         records = getattr(nusc_map, layer)
-        tokens = [t for r in records for t in (r["polygon_tokens"] if "polygon_tokens" in r else [r["polygon_token"]])]
+        tokens = [
+            t
+            for r in records
+            for t in (r["polygon_tokens"] if "polygon_tokens" in r else [r["polygon_token"]])
+        ]
         polys = [p for t in tokens for p in _areal(nusc_map.extract_polygon(t))]
         polygons[name] = polys
         if layer in nusc_map.missing_layers:
@@ -212,10 +223,14 @@ def sample_stats(pon: np.ndarray, bevlab: np.ndarray) -> SceneStats:
     fov_valid = fov & ~unmapped
     return SceneStats(
         samples=1,
-        pon=ClassCounts(int(pon_valid.sum()), {
-            name: int((pon_bits[k] & pon_valid).sum()) for k, name in enumerate(PON_NUSCENES_CLASSES)}),
-        static_visible=ClassCounts(int(visible.sum()), {
-            name: int((bits[k] & visible).sum()) for k, name in enumerate(STATIC_CLASSES)}),
+        pon=ClassCounts(
+            int(pon_valid.sum()),
+            {name: int((pon_bits[k] & pon_valid).sum()) for k, name in enumerate(PON_NUSCENES_CLASSES)},
+        ),
+        static_visible=ClassCounts(
+            int(visible.sum()),
+            {name: int((bits[k] & visible).sum()) for k, name in enumerate(STATIC_CLASSES)},
+        ),
         occlusion_fov=ClassCounts(int(fov_valid.sum()), {OCCLUSION: int((occluded & fov_valid).sum())}),
     )
 
@@ -281,10 +296,11 @@ def process_scene(scene_name: str, job: _Job) -> SceneResult:
                         raise ValueError(f"sample {sample['token']} of {scene_name} has no {LIDAR} sweep")
                     lidar = lidar_points_world(nusc, nusc.get("sample_data", sample["data"][LIDAR]))
                 frame = camera_keyframe(nusc, cam_sd, lidar)
-                rendered = render_camera_labels(frame, maps.query(bev_patch_world(frame.world_from_cam, job.grid)),
-                                                job.grid)
+                rendered = render_camera_labels(
+                    frame, maps.query(bev_patch_world(frame.world_from_cam, job.grid)), job.grid
+                )
                 labels = [rendered.pon_file(), rendered.bevlab_file()]
-                for path, label in zip(paths, labels):
+                for path, label in zip(paths, labels, strict=False):
                     write_label(path, label)
                 result.written += 1
             else:
@@ -325,8 +341,10 @@ def _select_scenes(nusc, scenes: Sequence[str] | None) -> list[str]:
         return sorted(names)
     unknown = sorted(set(scenes) - set(names))
     if unknown:
-        raise ValueError(f"--scenes: {', '.join(unknown)} not in this dataset ({len(names)} scenes, e.g. "
-                         f"{', '.join(sorted(names)[:3])})")
+        raise ValueError(
+            f"--scenes: {', '.join(unknown)} not in this dataset ({len(names)} scenes, e.g. "
+            f"{', '.join(sorted(names)[:3])})"
+        )
     return sorted(set(scenes))
 
 
@@ -335,7 +353,9 @@ def _check_cameras(nusc, cameras: Sequence[str]) -> None:
     missing = [c for c in cameras if c not in channels]
     if missing:
         known = sorted(c for c in channels if c.startswith("CAM"))
-        raise ValueError(f"--cameras: {', '.join(missing)} not in this dataset's sensors ({', '.join(known)})")
+        raise ValueError(
+            f"--cameras: {', '.join(missing)} not in this dataset's sensors ({', '.join(known)})"
+        )
 
 
 def open_label_folder(out: Path, manifest: Manifest) -> Manifest:
@@ -343,15 +363,22 @@ def open_label_folder(out: Path, manifest: Manifest) -> Manifest:
     if out.exists() and not out.is_dir():
         raise ValueError(f"--out {out} exists and is not a folder")
     existing = read_manifest(out) if out.is_dir() else None
-    if existing is None and out.is_dir() and any((out / d).is_dir() and any((out / d).iterdir())
-                                                  for d in (PON_DIR, BEVLAB_DIR)):
-        raise ValueError(f"--out {out} holds label files but no manifest.json: not a bevlab label folder; "
-                         f"choose another --out")
+    if (
+        existing is None
+        and out.is_dir()
+        and any((out / d).is_dir() and any((out / d).iterdir()) for d in (PON_DIR, BEVLAB_DIR))
+    ):
+        raise ValueError(
+            f"--out {out} holds label files but no manifest.json: not a bevlab label folder; "
+            f"choose another --out"
+        )
     if existing is not None:
         problem = manifest.mismatch(existing)
         if problem:
-            raise ValueError(f"--out {out} holds labels of another kind ({problem}); refusing to mix them: "
-                             f"choose another --out or delete that folder")
+            raise ValueError(
+                f"--out {out} holds labels of another kind ({problem}); refusing to mix them: "
+                f"choose another --out or delete that folder"
+            )
         manifest.cameras = sorted(set(existing.cameras) | set(manifest.cameras))
         manifest.scenes = sorted(set(existing.scenes))
     for d in (PON_DIR, BEVLAB_DIR):
@@ -390,7 +417,9 @@ def prepare_nuscenes(
         raise ValueError("--cameras: give at least one camera")
     bad = [c for c in cameras if c not in CAMERA_NAMES]
     if bad:
-        raise ValueError(f"--cameras: unknown {', '.join(bad)}; nuScenes cameras are {', '.join(CAMERA_NAMES)}")
+        raise ValueError(
+            f"--cameras: unknown {', '.join(bad)}; nuScenes cameras are {', '.join(CAMERA_NAMES)}"
+        )
     manifest = Manifest("nuscenes", version, grid, cameras=list(cameras), bevlab_version=__version__)
     manifest = open_label_folder(out, manifest)
 
@@ -401,7 +430,9 @@ def prepare_nuscenes(
     manifest.complete = False
     manifest.write(out)
     # load the maps before forking so that workers share them
-    for loc in sorted({nusc.get("log", s["log_token"])["location"] for s in nusc.scene if s["name"] in names}):
+    for loc in sorted(
+        {nusc.get("log", s["log_token"])["location"] for s in nusc.scene if s["name"] in names}
+    ):
         _maps_for(loc, job)
 
     import torch
@@ -428,8 +459,15 @@ def prepare_nuscenes(
     manifest.complete = True
     manifest.write(out)
     tokens = [t for r in results for t in r.tokens]
-    report = PrepareReport(out, len(names), len(tokens), sum(r.written for r in results),
-                           sum(r.kept for r in results), time.perf_counter() - start, tokens)
+    report = PrepareReport(
+        out,
+        len(names),
+        len(tokens),
+        sum(r.written for r in results),
+        sum(r.kept for r in results),
+        time.perf_counter() - start,
+        tokens,
+    )
     if check:
         from bevlab.data.labels.check import render_checks
 
@@ -440,8 +478,13 @@ def prepare_nuscenes(
 def _run(names: list[str], job: _Job, workers: int, progress: bool) -> list[SceneResult]:
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
-    columns = (TextColumn("[bold]labels[/bold] {task.description}"), BarColumn(), MofNCompleteColumn(),
-               TextColumn("scenes"), TimeRemainingColumn())
+    columns = (
+        TextColumn("[bold]labels[/bold] {task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("scenes"),
+        TimeRemainingColumn(),
+    )
     results: list[SceneResult] = []
     with Progress(*columns, disable=not progress, transient=False) as bar:
         task = bar.add_task(job.version, total=len(names))
@@ -458,11 +501,15 @@ def _run(names: list[str], job: _Job, workers: int, progress: bool) -> list[Scen
     return sorted(results, key=lambda r: r.scene)
 
 
-def read_camera_labels(folder: str | Path, token: str, grid: BEVGrid = BEVGrid()) -> tuple[np.ndarray, np.ndarray]:
+def read_camera_labels(
+    folder: str | Path, token: str, grid: BEVGrid = BEVGrid()
+) -> tuple[np.ndarray, np.ndarray]:
     """Both label files of one camera keyframe of a bevlab label folder (``pon``, ``bevlab``)."""
     folder = Path(folder)
-    return (read_label(folder / PON_DIR / f"{token}.png", grid.shape),
-            read_label(folder / BEVLAB_DIR / f"{token}.png", grid.shape))
+    return (
+        read_label(folder / PON_DIR / f"{token}.png", grid.shape),
+        read_label(folder / BEVLAB_DIR / f"{token}.png", grid.shape),
+    )
 
 
 __all__ = [

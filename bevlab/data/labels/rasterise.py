@@ -101,7 +101,8 @@ def rasterise_polygons(geometries: Iterable[BaseGeometry], grid: BEVGrid) -> np.
 
 
 def rasterise_quads(corners: np.ndarray, grid: BEVGrid) -> np.ndarray:
-    """``(h, w)`` bool union of simple quadrilaterals ``corners`` ``(n, 4, 2)`` (BEV ``x, z``), e.g. box footprints.
+    """``(h, w)`` bool union of simple quadrilaterals ``corners`` ``(n, 4, 2)`` (BEV ``x, z``), e.g. box
+    footprints.
 
     Equivalent to :func:`rasterise_polygons` on the quads, without building shapely objects.
     """

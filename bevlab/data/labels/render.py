@@ -15,6 +15,8 @@ import shapely
 import torch
 from shapely.geometry.base import BaseGeometry
 
+from bevlab.data.labels.rasterise import rasterise_polygons, rasterise_quads
+from bevlab.data.labels.visibility import horizontal_fov_mask, occlusion_mask, true_fov_mask
 from bevlab.data.protocol import (
     BIT_FOV,
     BIT_OCCLUDED,
@@ -25,8 +27,6 @@ from bevlab.data.protocol import (
     STATIC_CLASSES,
     encode_bits,
 )
-from bevlab.data.labels.rasterise import rasterise_polygons, rasterise_quads
-from bevlab.data.labels.visibility import horizontal_fov_mask, occlusion_mask, true_fov_mask
 from bevlab.geometry import BEVGrid, ground2d_from_bev
 
 
@@ -76,7 +76,7 @@ class CameraLabels:
 
 
 def bev_from_world2d(world_from_cam: np.ndarray) -> np.ndarray:
-    """``(3, 3)`` affine: world ground ``(X, Y, 1)`` -> the camera's BEV ``(x, z, 1)`` (inverse of PON's map)."""
+    """``(3, 3)`` affine: world ground ``(X, Y, 1)`` -> the camera's BEV ``(x, z, 1)`` (PON's, inverted)."""
     a = ground2d_from_bev(torch.as_tensor(np.asarray(world_from_cam, dtype=np.float64))).numpy()
     return np.linalg.inv(a)
 
@@ -109,24 +109,33 @@ def render_camera_labels(
     """
     unknown = set(static_polygons) - set(STATIC_CLASSES)
     if unknown:
-        raise ValueError(f"render_camera_labels: unknown static classes {sorted(unknown)}; "
-                         f"expected names of {STATIC_CLASSES}")
+        raise ValueError(
+            f"render_camera_labels: unknown static classes {sorted(unknown)}; "
+            f"expected names of {STATIC_CLASSES}"
+        )
     bev_from_world = bev_from_world2d(frame.world_from_cam)
     static = {}
     for name in STATIC_CLASSES:
         polys = list(static_polygons.get(name, ()))
-        static[name] = rasterise_polygons(_to_bev(polys, bev_from_world), grid) if polys else \
-            np.zeros(grid.shape, dtype=bool)
+        static[name] = (
+            rasterise_polygons(_to_bev(polys, bev_from_world), grid)
+            if polys
+            else np.zeros(grid.shape, dtype=bool)
+        )
 
     footprints = np.asarray(frame.box_footprints, dtype=np.float64).reshape(-1, 4, 2)
     if len(footprints) != len(frame.box_classes):
-        raise ValueError(f"render_camera_labels: {len(footprints)} box footprints but "
-                         f"{len(frame.box_classes)} box classes (keyframe {frame.token})")
+        raise ValueError(
+            f"render_camera_labels: {len(footprints)} box footprints but "
+            f"{len(frame.box_classes)} box classes (keyframe {frame.token})"
+        )
     bev_corners = footprints @ bev_from_world[:2, :2].T + bev_from_world[:2, 2]
     names = np.array([c if c is not None else "" for c in frame.box_classes], dtype=object)
     bad = set(names.tolist()) - set(OBJECT_CLASSES) - {""}
     if bad:
-        raise ValueError(f"render_camera_labels: unknown object classes {sorted(bad)} (keyframe {frame.token})")
+        raise ValueError(
+            f"render_camera_labels: unknown object classes {sorted(bad)} (keyframe {frame.token})"
+        )
     objects = {name: rasterise_quads(bev_corners[names == name], grid) for name in OBJECT_CLASSES}
     unmapped = rasterise_quads(bev_corners[names == ""], grid)
 

@@ -31,8 +31,11 @@ def true_fov_mask(
     """SPEC §1's FOV: the cell's ground point is in front of the camera (depth > 0.1 m) and projects into the
     image of size ``image_hw`` = (H, W). The grid is the camera's own BEV frame."""
     world_from_cam_t = torch.as_tensor(np.asarray(world_from_cam, dtype=np.float64))
-    h = img_from_bev(torch.as_tensor(np.asarray(intrinsics, dtype=np.float64)), invert_rigid(world_from_cam_t),
-                     world_from_cam_t)
+    h = img_from_bev(
+        torch.as_tensor(np.asarray(intrinsics, dtype=np.float64)),
+        invert_rigid(world_from_cam_t),
+        world_from_cam_t,
+    )
     return fov_mask(h, grid, image_hw).numpy()
 
 
@@ -40,13 +43,13 @@ def occlusion_mask(points_cam: np.ndarray, grid: BEVGrid) -> np.ndarray:
     """PON's LiDAR occlusion: ``(h, w)`` bool, True where no LiDAR ray reaches the cell.
 
     ``points_cam`` ``(n, 3)``: one keyframe sweep in the camera frame (x right, y down, z forward). Points are
-    binned by ``x / z`` in bins ``grid.resolution / grid.z_max`` wide (nearest bin); each bin keeps its maximum
-    depth ``z`` (0 without returns); a cell is occluded when the maximum depth of its bin is smaller than its
-    own ``z``, so a bin with no return occludes its whole ray. The arithmetic is PON's, in float64, including
-    its bin range (points of bin 0 are dropped), so masks are bit-identical to PON's generator.
+    binned by ``x / z`` in bins ``grid.resolution / grid.z_max`` wide (nearest bin); each bin keeps its
+    maximum depth ``z`` (0 without returns); a cell is occluded when the maximum depth of its bin is smaller
+    than its own ``z``, so a bin with no return occludes its whole ray. The arithmetic is PON's, in float64,
+    including its bin range (points of bin 0 are dropped), so masks are bit-identical to PON's generator.
     """
     pts = np.asarray(points_cam, dtype=np.float64)
-    x1, z1, x2, z2 = grid.x_min, grid.z_min, grid.x_max, grid.z_max
+    x1, x2, z2 = grid.x_min, grid.x_max, grid.z_max
     ray_width = grid.resolution / z2
     ray_offset = x1 / ray_width
     num_rays = int((x2 - x1) / ray_width)

@@ -1,4 +1,4 @@
-"""Scene splits: PON's (shipped, see README.md here), the official nuScenes one, the synthetic world's file."""
+"""Scene splits: PON's (shipped, see README.md here), the official nuScenes one, the synthetic world's."""
 
 from __future__ import annotations
 
@@ -21,7 +21,7 @@ def pon_split() -> dict[str, list[str]]:
 
 
 def official_split(version: str) -> dict[str, list[str]]:
-    """nuscenes-devkit's split: ``train``/``val`` for v1.0-trainval, ``mini_train``/``mini_val`` for v1.0-mini."""
+    """nuscenes-devkit's split: ``train``/``val``; ``mini_train``/``mini_val`` for v1.0-mini."""
     from nuscenes.utils.splits import create_splits_scenes
 
     splits = create_splits_scenes()

@@ -46,12 +46,15 @@ def test_positions_are_ordered_in_range_and_keep_the_reference(n, data):
     assert pos == sorted(pos) and all(0 <= p < length for p in pos)
 
 
-@pytest.mark.parametrize("kwargs, option", [
-    ({"num_frames": 0}, "train_num_frames"),
-    ({"num_frames": 3, "ref_index": 3}, "train_ref_index"),
-    ({"gap": (3, 1)}, "train_gap"),
-    ({"gap": (1,)}, "train_gap"),
-])
+@pytest.mark.parametrize(
+    "kwargs, option",
+    [
+        ({"num_frames": 0}, "train_num_frames"),
+        ({"num_frames": 3, "ref_index": 3}, "train_ref_index"),
+        ({"gap": (3, 1)}, "train_gap"),
+        ({"gap": (1,)}, "train_gap"),
+    ],
+)
 def test_bad_options_name_themselves(kwargs, option):
     with pytest.raises(ValueError, match=option):
         ClipSampler(name="train", **kwargs)

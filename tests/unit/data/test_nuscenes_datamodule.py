@@ -23,17 +23,37 @@ SCENES = ["scene-0001", "scene-0002", "scene-0003"]
 @pytest.fixture(scope="module")
 def dataset(tmp_path_factory):
     root = tmp_path_factory.mktemp("ds") / "data"
-    scenes = [Scene(name, [Frame((i * 5.0, 0.0), 0.0, [Box((20 + i, 2, 0.8), (1.8, 4.5, 1.6), 0.1),
-                                                       Box((30, -2, 0.8), (1.8, 4.5, 1.6), 0, "vehicle.emergency.police")])
-                           for i in range(6)]) for name in SCENES]
+    scenes = [
+        Scene(
+            name,
+            [
+                Frame(
+                    (i * 5.0, 0.0),
+                    0.0,
+                    [
+                        Box((20 + i, 2, 0.8), (1.8, 4.5, 1.6), 0.1),
+                        Box((30, -2, 0.8), (1.8, 4.5, 1.6), 0, "vehicle.emergency.police"),
+                    ],
+                )
+                for i in range(6)
+            ],
+        )
+        for name in SCENES
+    ]
     write_dataset(root, scenes, {"singapore-onenorth": {"drivable_area": [ROAD]}}, image_hw=HW)
     prepare_nuscenes(root, "v1.0-mini", root.parent / "data-labels" / "v1.0-mini", progress=False)
     return root
 
 
 def module(root, **kwargs):
-    args = dict(dataroot=str(root), version="v1.0-mini", train_scenes=SCENES[:2], val_scenes=SCENES[2:],
-                image_size=(61, 97), batch_size=2)
+    args = dict(
+        dataroot=str(root),
+        version="v1.0-mini",
+        train_scenes=SCENES[:2],
+        val_scenes=SCENES[2:],
+        image_size=(61, 97),
+        batch_size=2,
+    )
     args.update(kwargs)
     return NuScenesDataModule(**args)
 
@@ -44,11 +64,16 @@ def test_batch_contract(dataset):
     k = len(dm.class_names)
     assert dm.class_names == (*STATIC_CLASSES, "occlusion")
     expected = {
-        "images": (torch.float32, (2, 5, 3, 61, 97)), "intrinsics": (torch.float64, (2, 5, 3, 3)),
-        "world_from_cam": (torch.float64, (2, 5, 4, 4)), "ref_index": (torch.int64, (2,)),
-        "labels": (torch.bool, (2, k, 196, 200)), "fov": (torch.bool, (2, 196, 200)),
-        "visible": (torch.bool, (2, 196, 200)), "valid": (torch.bool, (2, 196, 200)),
-        "image_labels": (torch.bool, (2, 5, k, 16, 25)), "image_mask": (torch.bool, (2, 5, 1, 16, 25)),
+        "images": (torch.float32, (2, 5, 3, 61, 97)),
+        "intrinsics": (torch.float64, (2, 5, 3, 3)),
+        "world_from_cam": (torch.float64, (2, 5, 4, 4)),
+        "ref_index": (torch.int64, (2,)),
+        "labels": (torch.bool, (2, k, 196, 200)),
+        "fov": (torch.bool, (2, 196, 200)),
+        "visible": (torch.bool, (2, 196, 200)),
+        "valid": (torch.bool, (2, 196, 200)),
+        "image_labels": (torch.bool, (2, 5, k, 16, 25)),
+        "image_mask": (torch.bool, (2, 5, 1, 16, 25)),
     }
     assert set(TENSOR_KEYS) == set(expected)
     for key, (dtype, shape) in expected.items():
@@ -154,16 +179,19 @@ def test_reads_a_pon_generated_folder(dataset, tmp_path):
         module(dataset, label_format="pon")
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    ({"classes": "everything"}, "classes must be one of"),
-    ({"classes": ["car", "tree"]}, "classes"),
-    ({"train_ref_index": 4}, "train_ref_index"),
-    ({"eval_gap": (3, 2)}, "eval_gap"),
-    ({"image_size": (4, 100)}, "image_size"),
-    ({"image_label_stride": 0}, "image_label_stride"),
-    ({"split": "random"}, "split"),
-    ({"train_scenes": []}, "train_scenes"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"classes": "everything"}, "classes must be one of"),
+        ({"classes": ["car", "tree"]}, "classes"),
+        ({"train_ref_index": 4}, "train_ref_index"),
+        ({"eval_gap": (3, 2)}, "eval_gap"),
+        ({"image_size": (4, 100)}, "image_size"),
+        ({"image_label_stride": 0}, "image_label_stride"),
+        ({"split": "random"}, "split"),
+        ({"train_scenes": []}, "train_scenes"),
+    ],
+)
 def test_bad_options_name_themselves(dataset, kwargs, match):
     with pytest.raises(ValueError, match=match):
         module(dataset, **kwargs)

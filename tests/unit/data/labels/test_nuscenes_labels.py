@@ -10,7 +10,14 @@ import shapely
 
 from bevlab.data.labels.manifest import read_stats
 from bevlab.data.labels.nuscenes import prepare_nuscenes, read_camera_labels
-from bevlab.data.protocol import BIT_FOV, BIT_OCCLUDED, BIT_UNMAPPED, PON_IGNORE_BIT, PON_NUSCENES_CLASSES, decode_bits
+from bevlab.data.protocol import (
+    BIT_FOV,
+    BIT_OCCLUDED,
+    BIT_UNMAPPED,
+    PON_IGNORE_BIT,
+    PON_NUSCENES_CLASSES,
+    decode_bits,
+)
 from bevlab.geometry import BEVGrid
 from tests.nuscenes_builder import Box, Frame, Scene, far_wall, intrinsics, tok, write_dataset
 
@@ -19,10 +26,22 @@ X = np.broadcast_to(-25.0 + 0.25 * np.arange(200), (196, 200))
 Z = np.broadcast_to(1.0 + 0.25 * np.arange(196)[:, None], (196, 200))
 HW = (90, 160)
 
-U_CARPARK = shapely.Polygon([(20.05, -5.05), (20.05, -2.05), (28.05, -2.05), (28.05, 2.05), (20.05, 2.05),
-                             (20.05, 5.05), (32.15, 5.05), (32.15, -5.05)])  # opens towards the camera
-ROAD_WITH_HOLE = shapely.Polygon([(-10.1, -8.1), (80.1, -8.1), (80.1, 8.1), (-10.1, 8.1)],
-                                 [[(40.1, -3.1), (50.1, -3.1), (50.1, 3.1), (40.1, 3.1)]])
+U_CARPARK = shapely.Polygon(
+    [
+        (20.05, -5.05),
+        (20.05, -2.05),
+        (28.05, -2.05),
+        (28.05, 2.05),
+        (20.05, 2.05),
+        (20.05, 5.05),
+        (32.15, 5.05),
+        (32.15, -5.05),
+    ]
+)  # opens towards the camera
+ROAD_WITH_HOLE = shapely.Polygon(
+    [(-10.1, -8.1), (80.1, -8.1), (80.1, 8.1), (-10.1, 8.1)],
+    [[(40.1, -3.1), (50.1, -3.1), (50.1, 3.1), (40.1, 3.1)]],
+)
 EDGE_RATIO = -intrinsics(HW)[0, 2] / intrinsics(HW)[0, 0]  # x / z of the image's left edge
 
 
@@ -57,8 +76,13 @@ ROTATED = Frame((100.0, 50.0), 0.7, [Box((110.0, 58.0, 0.8), (1.8, 4.5, 1.6), 1.
 def labelled(tmp_path_factory):
     root = tmp_path_factory.mktemp("nusc")
     frames = [Frame(boxes=[STRADDLE, POLICE, TRUCK], lidar_cam=shadow_sweep()), ROTATED]
-    maps = {"singapore-onenorth": {"drivable_area": [ROAD_WITH_HOLE], "carpark_area": [U_CARPARK],
-                                   "lane": [ROTATED_LANE]}}
+    maps = {
+        "singapore-onenorth": {
+            "drivable_area": [ROAD_WITH_HOLE],
+            "carpark_area": [U_CARPARK],
+            "lane": [ROTATED_LANE],
+        }
+    }
     write_dataset(root / "data", [Scene("scene-0001", frames)], maps, image_hw=HW)
     report = prepare_nuscenes(root / "data", "v1.0-mini", root / "labels", progress=False)
     tokens = [tok("sd", "scene-0001", i, "CAM_FRONT") for i in range(len(frames))]
@@ -120,7 +144,9 @@ def test_lidar_shadow_and_fov_bits(labelled):
     np.testing.assert_array_equal(bits[BIT_OCCLUDED], fov & shadow)
     hfov = (u >= 0) & (u < HW[1])
     police = bits[BIT_UNMAPPED]
-    np.testing.assert_array_equal(decode_bits(pon, 15)[PON_IGNORE_BIT], ~hfov | shadow | police | ((X == -25) & (Z == 1)))
+    np.testing.assert_array_equal(
+        decode_bits(pon, 15)[PON_IGNORE_BIT], ~hfov | shadow | police | ((X == -25) & (Z == 1))
+    )
 
 
 def test_rotated_ego_pose(labelled):
@@ -142,6 +168,7 @@ def test_statistics_count_visible_cells(labelled):
     bits = [decode_bits(b, 9) for b in (bevlab, bevlab2)]
     visible = [b[BIT_FOV] & ~b[BIT_OCCLUDED] & ~b[BIT_UNMAPPED] for b in bits]
     assert stats.static_visible.cells == sum(v.sum() for v in visible)
-    assert stats.static_visible.positive["carpark"] == sum((b[3] & v).sum() for b, v in zip(bits, visible))
+    carpark = sum((b[3] & v).sum() for b, v in zip(bits, visible, strict=True))
+    assert stats.static_visible.positive["carpark"] == carpark
     freqs = stats.frequencies()
     assert 0 < freqs["drivable_area"] < 1 and freqs["occlusion"] > 0 and freqs["walkway"] == 0

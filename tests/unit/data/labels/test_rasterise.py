@@ -13,8 +13,11 @@ GRID = BEVGrid()
 
 
 def cell_points(grid: BEVGrid) -> tuple[np.ndarray, np.ndarray]:
-    z, x = np.meshgrid(grid.z_min + grid.resolution * np.arange(grid.height),
-                       grid.x_min + grid.resolution * np.arange(grid.width), indexing="ij")
+    z, x = np.meshgrid(
+        grid.z_min + grid.resolution * np.arange(grid.height),
+        grid.x_min + grid.resolution * np.arange(grid.width),
+        indexing="ij",
+    )
     return x, z
 
 
@@ -41,8 +44,18 @@ def rect_cells(x0, x1, z0, z1, grid: BEVGrid = GRID) -> np.ndarray:
 
 def test_u_shaped_car_park_is_not_filled_convexly():
     # a U: outer 10.1 x 12.1 m, notch 4.1 m wide and 8.1 m deep open towards the camera
-    u = shapely.Polygon([(-5.05, 10.05), (-2.05, 10.05), (-2.05, 18.05), (2.05, 18.05), (2.05, 10.05),
-                         (5.05, 10.05), (5.05, 22.15), (-5.05, 22.15)])
+    u = shapely.Polygon(
+        [
+            (-5.05, 10.05),
+            (-2.05, 10.05),
+            (-2.05, 18.05),
+            (2.05, 18.05),
+            (2.05, 10.05),
+            (5.05, 10.05),
+            (5.05, 22.15),
+            (-5.05, 22.15),
+        ]
+    )
     expected = rect_cells(-5.05, 5.05, 10.05, 22.15) & ~rect_cells(-2.05, 2.05, 10.0, 18.05)
     got = rasterise_polygons([u], GRID)
     np.testing.assert_array_equal(got, expected)
@@ -58,8 +71,10 @@ def test_polygon_with_a_hole():
 
 
 def test_overlapping_polygons_and_holes_form_the_union():
-    a = shapely.Polygon([(-10.1, 5.1), (10.1, 5.1), (10.1, 30.1), (-10.1, 30.1)],
-                        [[(-3.1, 12.1), (3.1, 12.1), (3.1, 20.1), (-3.1, 20.1)]])
+    a = shapely.Polygon(
+        [(-10.1, 5.1), (10.1, 5.1), (10.1, 30.1), (-10.1, 30.1)],
+        [[(-3.1, 12.1), (3.1, 12.1), (3.1, 20.1), (-3.1, 20.1)]],
+    )
     b = shapely.box(-1.1, 10.1, 1.1, 40.1)  # fills part of a's hole and sticks out
     got = rasterise_polygons([a, shapely.MultiPolygon([b])], GRID)
     np.testing.assert_array_equal(got, shapely_mask(a.union(b)))
@@ -93,8 +108,12 @@ coords = st.floats(-30, 30, allow_nan=False).map(lambda v: round(v, 3) + 0.0013)
 
 
 @settings(max_examples=25, deadline=None)
-@given(st.lists(st.tuples(coords, coords.map(lambda v: v + 25)), min_size=3, max_size=12),
-       st.floats(0.5, 6), st.floats(-8, 8), st.floats(8, 40))
+@given(
+    st.lists(st.tuples(coords, coords.map(lambda v: v + 25)), min_size=3, max_size=12),
+    st.floats(0.5, 6),
+    st.floats(-8, 8),
+    st.floats(8, 40),
+)
 def test_random_polygons_match_shapely(points, radius, cx, cz):
     poly = shapely.make_valid(shapely.Polygon(points))
     poly = poly.difference(shapely.Point(cx + 0.0017, cz + 0.0011).buffer(radius, 16))
@@ -102,7 +121,11 @@ def test_random_polygons_match_shapely(points, radius, cx, cz):
     assert_equal_off_boundary(rasterise_polygons([poly], coarse), poly, coarse)
 
 
-@pytest.mark.parametrize("grid", [BEVGrid(-10, 10, 0, 20, 0.5), BEVGrid(-3.5, 7.5, 2, 13, 0.25).extended(2, 1, 3)])
+@pytest.mark.parametrize(
+    "grid", [BEVGrid(-10, 10, 0, 20, 0.5), BEVGrid(-3.5, 7.5, 2, 13, 0.25).extended(2, 1, 3)]
+)
 def test_other_grids(grid):
-    poly = shapely.Polygon([(-2.13, 3.07), (6.91, 4.33), (1.77, 11.52)], [[(1.1, 5.2), (3.3, 5.9), (1.9, 7.7)]])
+    poly = shapely.Polygon(
+        [(-2.13, 3.07), (6.91, 4.33), (1.77, 11.52)], [[(1.1, 5.2), (3.3, 5.9), (1.9, 7.7)]]
+    )
     assert_equal_off_boundary(rasterise_polygons([poly], grid), poly, grid)

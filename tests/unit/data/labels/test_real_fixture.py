@@ -27,7 +27,9 @@ def bev_points_of(nusc, sd, world_xy):
     pose = nusc.get("ego_pose", sd["ego_pose_token"])
     cal = nusc.get("calibrated_sensor", sd["calibrated_sensor_token"])
     r = Quaternion(pose["rotation"]).rotation_matrix @ Quaternion(cal["rotation"]).rotation_matrix
-    t = Quaternion(pose["rotation"]).rotation_matrix @ np.array(cal["translation"]) + np.array(pose["translation"])
+    t = Quaternion(pose["rotation"]).rotation_matrix @ np.array(cal["translation"]) + np.array(
+        pose["translation"]
+    )
     a = np.array([[r[0, 0], r[0, 2]], [r[1, 0], r[1, 2]]])  # (X, Y) = a (x, z) + t
     return np.linalg.solve(a, (np.asarray(world_xy) - t[:2]).T).T
 
