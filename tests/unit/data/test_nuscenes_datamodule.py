@@ -206,3 +206,33 @@ def test_data_errors_say_what_to_do(dataset, tmp_path):
         module(dataset, train_scenes=None, split="official").setup()
     with pytest.raises(ValueError, match="camera"):
         module(dataset, camera="CAM_BACK").setup()
+
+
+def test_default_synthetic_dataroot_is_generated_and_labelled_on_first_use(tmp_path, monkeypatch):
+    import json
+    import sys
+    import types
+
+    calls = []
+
+    def generate(out, fmt="nuscenes", preset="small", *, seed=0, version="v1.0-synth", **kwargs):
+        calls.append((str(out), fmt, preset, seed, version))
+        scenes = [Scene(f"scene-500{k}", [Frame((i * 5.0, 0.0)) for i in range(3)]) for k in range(2)]
+        write_dataset(
+            out, scenes, {"singapore-onenorth": {"drivable_area": [ROAD]}}, version=version, image_hw=HW
+        )
+        (out / version / "bevlab_split.json").write_text(
+            json.dumps({"train": ["scene-5000"], "val": ["scene-5001"]})
+        )
+        return out
+
+    monkeypatch.setitem(sys.modules, "bevlab.data.synth", types.SimpleNamespace(generate=generate))
+    monkeypatch.chdir(tmp_path)
+    dm = NuScenesDataModule(image_size=(32, 48))
+    assert dm.is_default_synthetic
+    batch = next(iter(dm.train_dataloader()))
+    assert calls == [("data/synthetic", "nuscenes", "small", 0, "v1.0-synth")]
+    assert (tmp_path / "data/synthetic-labels/v1.0-synth/manifest.json").is_file()
+    assert batch["scene"] == ["scene-5000", "scene-5000"]
+    NuScenesDataModule(image_size=(32, 48)).setup()  # second use: nothing generated again
+    assert len(calls) == 1
