@@ -24,7 +24,8 @@ import shapely
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from bevlab.data.labels.nuscenes import camera_keyframe, load_map_polygons, load_nuscenes  # noqa: E402
+from bevlab.data.labels.maps import load_map_polygons  # noqa: E402
+from bevlab.data.labels.nuscenes import camera_keyframe, load_nuscenes  # noqa: E402
 from bevlab.data.labels.rasterise import rasterise_polygons, rasterise_quads  # noqa: E402
 from bevlab.data.labels.render import bev_from_world2d, bev_patch_world  # noqa: E402
 from bevlab.data.protocol import OBJECT_CLASSES, PON_STATIC_CLASSES  # noqa: E402

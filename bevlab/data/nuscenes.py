@@ -22,20 +22,13 @@ from torch.utils.data import DataLoader, Dataset
 
 from bevlab.data.base import BEVDataModule
 from bevlab.data.clips import ClipSampler
-from bevlab.data.labels.io import read_label
-from bevlab.data.labels.manifest import BEVLAB_DIR, MANIFEST, PON_DIR, read_manifest, read_stats, total_stats
-from bevlab.data.labels.visibility import horizontal_fov_mask
+from bevlab.data.labels.manifest import MANIFEST, read_manifest, read_stats, total_stats
+from bevlab.data.labels.reader import LabelReader, detect_label_format
 from bevlab.data.protocol import (
-    BIT_FOV,
-    BIT_OCCLUDED,
-    BIT_UNMAPPED,
     OBJECT_CLASSES,
     OCCLUSION,
-    PON_IGNORE_BIT,
-    PON_NUSCENES_CLASSES,
     PON_STATIC_CLASSES,
     STATIC_CLASSES,
-    decode_bits,
 )
 from bevlab.geometry import BEVGrid, img_from_bev, invert_rigid, scale_intrinsics, warp_bev_to_image
 
@@ -116,84 +109,6 @@ def index_scenes(nusc, camera: str, scenes: Sequence[str]) -> dict[str, list[Key
     return out
 
 
-# --------------------------------------------------------------------------------------------- the labels
-class LabelReader:
-    """Decodes the label files of one keyframe into the channels of a class setting.
-
-    ``bevlab`` folders: static classes and masks from ``bevlab/``, objects from ``pon/``; occlusion target =
-    FOV & occluded; ``visible`` = FOV & not occluded; ``valid`` = not under an unmapped box.
-    ``pon`` folders (PON's generator: ``<token>.png`` with 14 classes + ignore): ``fov`` is PON's horizontal
-    FOV rule, ``visible`` = FOV & not ignored, ``valid`` everywhere (PON's ignore bit merges occlusion and
-    unmapped boxes, so the FOV setting cannot separate them).
-    """
-
-    def __init__(
-        self,
-        folder: str | Path,
-        fmt: str,
-        static: Sequence[str],
-        objects: Sequence[str],
-        occlusion: bool,
-        grid: BEVGrid,
-    ) -> None:
-        if fmt == "pon":
-            missing = [c for c in static if c not in PON_STATIC_CLASSES] + ([OCCLUSION] if occlusion else [])
-            if missing:
-                raise ValueError(
-                    f"classes {missing} are not in PON-generated label folders ({folder}); "
-                    f"use classes=static_object or labels made by 'bevlab prepare nuscenes'"
-                )
-        self.folder, self.fmt, self.grid = Path(folder), fmt, grid
-        self.static, self.objects, self.occlusion = tuple(static), tuple(objects), occlusion
-
-    def read(self, record: KeyframeRecord) -> dict[str, np.ndarray]:
-        """``labels`` ``(K, gh, gw)`` and ``fov``, ``visible``, ``valid`` ``(gh, gw)``, all bool."""
-        shape = self.grid.shape
-        if self.fmt == "pon":
-            bits = decode_bits(read_label(self.folder / f"{record.token}.png", shape), PON_IGNORE_BIT + 1)
-            chans = [bits[PON_NUSCENES_CLASSES.index(c)] for c in (*self.static, *self.objects)]
-            fov = horizontal_fov_mask(record.intrinsics, record.image_hw[1], self.grid)
-            return {
-                "labels": np.stack(chans),
-                "fov": fov,
-                "visible": fov & ~bits[PON_IGNORE_BIT],
-                "valid": np.ones(shape, dtype=bool),
-            }
-        bits = decode_bits(
-            read_label(self.folder / BEVLAB_DIR / f"{record.token}.png", shape), BIT_UNMAPPED + 1
-        )
-        chans = [bits[STATIC_CLASSES.index(c)] for c in self.static]
-        if self.objects:
-            pon = decode_bits(
-                read_label(self.folder / PON_DIR / f"{record.token}.png", shape), PON_IGNORE_BIT
-            )
-            chans += [pon[PON_NUSCENES_CLASSES.index(c)] for c in self.objects]
-        fov, occluded = bits[BIT_FOV], bits[BIT_OCCLUDED]
-        if self.occlusion:
-            chans.append(occluded & fov)
-        return {
-            "labels": np.stack(chans),
-            "fov": fov,
-            "visible": fov & ~occluded,
-            "valid": ~bits[BIT_UNMAPPED],
-        }
-
-    def path(self, token: str) -> Path:
-        return self.folder / (f"{token}.png" if self.fmt == "pon" else f"{BEVLAB_DIR}/{token}.png")
-
-
-def detect_label_format(folder: Path) -> str:
-    """``bevlab`` (a manifest) or ``pon`` (PON's flat ``<token>.png`` folder)."""
-    if (folder / MANIFEST).is_file():
-        return "bevlab"
-    if folder.is_dir() and next(folder.glob("*.png"), None) is not None:
-        return "pon"
-    raise ValueError(
-        f"labels {folder}: neither a bevlab label folder (no {MANIFEST}) nor a PON label folder "
-        f"(no <token>.png files)"
-    )
-
-
 # ----------------------------------------------------------------------------------------------- images
 def load_image(path: str, stored_hw: tuple[int, int], size_hw: tuple[int, int]) -> np.ndarray:
     """RGB uint8 ``(H, W, 3)`` resized (not cropped) to ``size_hw``; JPEG decoding at 1/2, 1/4 or 1/8 scale
@@ -263,7 +178,7 @@ class NuScenesClips(Dataset):
             [scale_intrinsics(torch.from_numpy(r.intrinsics), r.image_hw, (h, w)) for r in records]
         )  # t 3 3
         world_from_cam = torch.from_numpy(np.stack([r.world_from_cam for r in records]))  # t 4 4
-        labels = [self.reader.read(r) for r in records]
+        labels = [self.reader.read(r.token, r.intrinsics, r.image_hw[1]) for r in records]
         ref_labels = labels[self.sampler.ref_index]
         image_labels, image_mask = self._image_labels(labels, intrinsics, world_from_cam)
         return {
@@ -595,15 +510,14 @@ class NuScenesDataModule(BEVDataModule):
         cells = 0
         for recs in track(list(ds.scenes.values()), description="class frequencies"):
             for r in recs:
-                lab = ds.reader.read(r)
+                lab = ds.reader.read(r.token, r.intrinsics, r.image_hw[1])
                 positive += (lab["labels"] & lab["visible"]).sum(axis=(1, 2))
                 cells += int(lab["visible"].sum())
-        return dict(zip(self.class_names, positive / max(cells, 1), strict=False))
+        return dict(zip(self.class_names, positive / max(cells, 1), strict=True))
 
 
 __all__ = [
     "KeyframeRecord",
-    "LabelReader",
     "NuScenesClips",
     "NuScenesDataModule",
     "default_labels",

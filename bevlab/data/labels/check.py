@@ -39,7 +39,7 @@ def class_colours(names: Sequence[str]) -> np.ndarray:
 def composite(masks: np.ndarray, colours: np.ndarray, background: float = 1.0) -> np.ndarray:
     """``(h, w, 3)`` picture of overlapping ``(n, h, w)`` masks: each cell takes its last class's colour."""
     out = np.full((*masks.shape[1:], 3), background)
-    for mask, colour in zip(masks, colours, strict=False):
+    for mask, colour in zip(masks, colours, strict=True):
         out[mask] = colour
     return out
 
@@ -99,12 +99,12 @@ def render_check(
         (masks, "FOV visible (green), occluded (red), unmapped (blue)", (), ()),
         (np.where(ignore[..., None], 0.3, 1.0) * np.ones(3), "PON ignore bit (dark)", (), ()),
     ]
-    for ax, (img, name, names, cols) in zip(axes[1:], panels, strict=False):
+    for ax, (img, name, names, cols) in zip(axes[1:], panels, strict=True):
         ax.imshow(img, origin="lower", extent=extent, interpolation="nearest")
         ax.grid(False)
         ax.set_title(name, fontsize=9)
         ax.set_xlabel("x (m)")
-        for n, c in zip(names, cols, strict=False):
+        for n, c in zip(names, cols, strict=True):
             ax.plot([], [], "s", color=c, label=n)
         if names:
             ax.legend(fontsize=6, loc="upper left", framealpha=0.7)

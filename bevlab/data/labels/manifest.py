@@ -20,6 +20,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from bevlab.data.labels.io import atomic_write_json
 from bevlab.data.protocol import (
     BIT_FOV,
@@ -29,6 +31,7 @@ from bevlab.data.protocol import (
     PON_IGNORE_BIT,
     PON_NUSCENES_CLASSES,
     STATIC_CLASSES,
+    decode_bits,
 )
 from bevlab.geometry import BEVGrid
 
@@ -230,3 +233,25 @@ def total_stats(
         if s is not None:
             total.add(s)
     return total
+
+
+def sample_stats(pon: np.ndarray, bevlab: np.ndarray) -> SceneStats:
+    """Class counts of one keyframe's two label files (see :class:`SceneStats`)."""
+    pon_bits = decode_bits(pon, PON_IGNORE_BIT + 1)
+    pon_valid = ~pon_bits[PON_IGNORE_BIT]
+    bits = decode_bits(bevlab, BIT_UNMAPPED + 1)
+    fov, occluded, unmapped = bits[BIT_FOV], bits[BIT_OCCLUDED], bits[BIT_UNMAPPED]
+    visible = fov & ~occluded & ~unmapped
+    fov_valid = fov & ~unmapped
+    return SceneStats(
+        samples=1,
+        pon=ClassCounts(
+            int(pon_valid.sum()),
+            {name: int((pon_bits[k] & pon_valid).sum()) for k, name in enumerate(PON_NUSCENES_CLASSES)},
+        ),
+        static_visible=ClassCounts(
+            int(visible.sum()),
+            {name: int((bits[k] & visible).sum()) for k, name in enumerate(STATIC_CLASSES)},
+        ),
+        occlusion_fov=ClassCounts(int(fov_valid.sum()), {OCCLUSION: int((occluded & fov_valid).sum())}),
+    )

@@ -17,31 +17,20 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import shapely
 
 from bevlab.data.labels.io import read_label, remove_stale_temp_files, try_read_label, write_label
 from bevlab.data.labels.manifest import (
     BEVLAB_DIR,
     PON_DIR,
-    ClassCounts,
     Manifest,
     SceneStats,
     read_manifest,
     read_stats,
+    sample_stats,
     write_stats,
 )
+from bevlab.data.labels.maps import MapPolygons, load_map_polygons
 from bevlab.data.labels.render import CameraKeyframe, bev_patch_world, render_camera_labels
-from bevlab.data.protocol import (
-    BIT_FOV,
-    BIT_OCCLUDED,
-    BIT_UNMAPPED,
-    NUSCENES_MAP_LAYERS,
-    OCCLUSION,
-    PON_IGNORE_BIT,
-    PON_NUSCENES_CLASSES,
-    STATIC_CLASSES,
-    decode_bits,
-)
 from bevlab.geometry import BEVGrid
 
 log = logging.getLogger("bevlab.prepare")
@@ -123,118 +112,6 @@ def scene_samples(nusc, scene: dict) -> list[dict]:
     return out
 
 
-# -------------------------------------------------------------------------------------------------- maps
-def _tolerant_map_class():
-    from nuscenes.map_expansion.map_api import NuScenesMap
-
-    class TolerantNuScenesMap(NuScenesMap):
-        """``NuScenesMap`` that loads a map file lacking some layers (they read as empty) and says which."""
-
-        def __init__(self, dataroot: str, map_name: str) -> None:
-            self.missing_layers: list[str] = []
-            super().__init__(dataroot=dataroot, map_name=map_name)
-
-        def _load_layer(self, layer_name: str) -> list:
-            if layer_name not in self.json_obj:
-                self.missing_layers.append(layer_name)
-                return []
-            return self.json_obj[layer_name]
-
-        def _load_layer_dict(self, layer_name: str) -> dict:
-            if layer_name not in self.json_obj:
-                self.missing_layers.append(layer_name)
-                return {}
-            return self.json_obj[layer_name]
-
-    return TolerantNuScenesMap
-
-
-@dataclass
-class MapPolygons:
-    """The static-class polygons of one location (world metres), indexed for patch queries."""
-
-    location: str
-    polygons: dict[str, list[shapely.Polygon]]
-    trees: dict[str, shapely.STRtree] = field(init=False)
-
-    def __post_init__(self) -> None:
-        self.trees = {name: shapely.STRtree(polys) for name, polys in self.polygons.items() if polys}
-
-    def query(self, patch: shapely.Polygon) -> dict[str, list[shapely.Polygon]]:
-        """Polygons per static class whose bounding box meets ``patch``."""
-        out = {}
-        for name, tree in self.trees.items():
-            idx = tree.query(patch)
-            out[name] = [self.polygons[name][i] for i in np.sort(idx)]
-        return out
-
-
-def _areal(geom) -> list[shapely.Polygon]:
-    if geom.is_empty:
-        return []
-    if not geom.is_valid:
-        geom = shapely.make_valid(geom)
-    if isinstance(geom, shapely.Polygon):
-        return [geom]
-    if hasattr(geom, "geoms"):
-        return [p for g in geom.geoms for p in _areal(g)]
-    return []
-
-
-def load_map_polygons(dataroot: str | Path, location: str) -> MapPolygons:
-    """Every polygon of the static classes' map layers (``NUSCENES_MAP_LAYERS``) of ``location``.
-
-    Holes are kept; invalid polygons are repaired with ``shapely.make_valid`` (PON drops them). A missing map
-    file is an error; missing or empty layers are warnings (their class is all 0).
-    """
-    path = Path(dataroot) / "maps" / "expansion" / f"{location}.json"
-    if not path.is_file():
-        raise ValueError(
-            f"map expansion file {path} for location {location!r} does not exist "
-            f"(download the nuScenes map expansion v1.3 into {path.parent})"
-        )
-    nusc_map = _tolerant_map_class()(str(dataroot), location)
-    polygons: dict[str, list[shapely.Polygon]] = {}
-    for name in STATIC_CLASSES:
-        layer = NUSCENES_MAP_LAYERS[name]
-        records = getattr(nusc_map, layer)
-        tokens = [
-            t
-            for r in records
-            for t in (r["polygon_tokens"] if "polygon_tokens" in r else [r["polygon_token"]])
-        ]
-        polys = [p for t in tokens for p in _areal(nusc_map.extract_polygon(t))]
-        polygons[name] = polys
-        if layer in nusc_map.missing_layers:
-            log.warning("map %s has no layer %r: %s labels are all 0", path, layer, name)
-        elif not polys:
-            log.warning("map layer %r of %s is empty: %s labels are all 0", layer, path, name)
-    return MapPolygons(location, polygons)
-
-
-# -------------------------------------------------------------------------------------------- statistics
-def sample_stats(pon: np.ndarray, bevlab: np.ndarray) -> SceneStats:
-    """Class counts of one keyframe's two label files (see :class:`SceneStats`)."""
-    pon_bits = decode_bits(pon, PON_IGNORE_BIT + 1)
-    pon_valid = ~pon_bits[PON_IGNORE_BIT]
-    bits = decode_bits(bevlab, BIT_UNMAPPED + 1)
-    fov, occluded, unmapped = bits[BIT_FOV], bits[BIT_OCCLUDED], bits[BIT_UNMAPPED]
-    visible = fov & ~occluded & ~unmapped
-    fov_valid = fov & ~unmapped
-    return SceneStats(
-        samples=1,
-        pon=ClassCounts(
-            int(pon_valid.sum()),
-            {name: int((pon_bits[k] & pon_valid).sum()) for k, name in enumerate(PON_NUSCENES_CLASSES)},
-        ),
-        static_visible=ClassCounts(
-            int(visible.sum()),
-            {name: int((bits[k] & visible).sum()) for k, name in enumerate(STATIC_CLASSES)},
-        ),
-        occlusion_fov=ClassCounts(int(fov_valid.sum()), {OCCLUSION: int((occluded & fov_valid).sum())}),
-    )
-
-
 # ------------------------------------------------------------------------------------------ the work
 @dataclass
 class _Job:
@@ -300,7 +177,7 @@ def process_scene(scene_name: str, job: _Job) -> SceneResult:
                     frame, maps.query(bev_patch_world(frame.world_from_cam, job.grid)), job.grid
                 )
                 labels = [rendered.pon_file(), rendered.bevlab_file()]
-                for path, label in zip(paths, labels, strict=False):
+                for path, label in zip(paths, labels, strict=True):
                     write_label(path, label)
                 result.written += 1
             else:
@@ -514,14 +391,11 @@ def read_camera_labels(
 
 __all__ = [
     "CAMERA_NAMES",
-    "MapPolygons",
     "PrepareReport",
     "camera_keyframe",
-    "load_map_polygons",
     "load_nuscenes",
     "prepare_nuscenes",
     "process_scene",
     "read_camera_labels",
-    "sample_stats",
     "world_from_sensor",
 ]

@@ -1,0 +1,102 @@
+"""nuScenes map expansion polygons of the static classes, loaded once per location and queried by patch."""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import shapely
+
+from bevlab.data.protocol import NUSCENES_MAP_LAYERS, STATIC_CLASSES
+
+log = logging.getLogger("bevlab.prepare")
+
+
+def _tolerant_map_class():
+    from nuscenes.map_expansion.map_api import NuScenesMap
+
+    class TolerantNuScenesMap(NuScenesMap):
+        """``NuScenesMap`` that loads a map file lacking some layers (they read as empty) and says which."""
+
+        def __init__(self, dataroot: str, map_name: str) -> None:
+            self.missing_layers: list[str] = []
+            super().__init__(dataroot=dataroot, map_name=map_name)
+
+        def _load_layer(self, layer_name: str) -> list:
+            if layer_name not in self.json_obj:
+                self.missing_layers.append(layer_name)
+                return []
+            return self.json_obj[layer_name]
+
+        def _load_layer_dict(self, layer_name: str) -> dict:
+            if layer_name not in self.json_obj:
+                self.missing_layers.append(layer_name)
+                return {}
+            return self.json_obj[layer_name]
+
+    return TolerantNuScenesMap
+
+
+@dataclass
+class MapPolygons:
+    """The static-class polygons of one location (world metres), indexed for patch queries."""
+
+    location: str
+    polygons: dict[str, list[shapely.Polygon]]
+    trees: dict[str, shapely.STRtree] = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.trees = {name: shapely.STRtree(polys) for name, polys in self.polygons.items() if polys}
+
+    def query(self, patch: shapely.Polygon) -> dict[str, list[shapely.Polygon]]:
+        """Polygons per static class whose bounding box meets ``patch``."""
+        out = {}
+        for name, tree in self.trees.items():
+            idx = tree.query(patch)
+            out[name] = [self.polygons[name][i] for i in np.sort(idx)]
+        return out
+
+
+def _areal(geom) -> list[shapely.Polygon]:
+    if geom.is_empty:
+        return []
+    if not geom.is_valid:
+        geom = shapely.make_valid(geom)
+    if isinstance(geom, shapely.Polygon):
+        return [geom]
+    if hasattr(geom, "geoms"):
+        return [p for g in geom.geoms for p in _areal(g)]
+    return []
+
+
+def load_map_polygons(dataroot: str | Path, location: str) -> MapPolygons:
+    """Every polygon of the static classes' map layers (``NUSCENES_MAP_LAYERS``) of ``location``.
+
+    Holes are kept; invalid polygons are repaired with ``shapely.make_valid`` (PON drops them). A missing map
+    file is an error; missing or empty layers are warnings (their class is all 0).
+    """
+    path = Path(dataroot) / "maps" / "expansion" / f"{location}.json"
+    if not path.is_file():
+        raise ValueError(
+            f"map expansion file {path} for location {location!r} does not exist "
+            f"(download the nuScenes map expansion v1.3 into {path.parent})"
+        )
+    nusc_map = _tolerant_map_class()(str(dataroot), location)
+    polygons: dict[str, list[shapely.Polygon]] = {}
+    for name in STATIC_CLASSES:
+        layer = NUSCENES_MAP_LAYERS[name]
+        records = getattr(nusc_map, layer)
+        tokens = [
+            t
+            for r in records
+            for t in (r["polygon_tokens"] if "polygon_tokens" in r else [r["polygon_token"]])
+        ]
+        polys = [p for t in tokens for p in _areal(nusc_map.extract_polygon(t))]
+        polygons[name] = polys
+        if layer in nusc_map.missing_layers:
+            log.warning("map %s has no layer %r: %s labels are all 0", path, layer, name)
+        elif not polys:
+            log.warning("map layer %r of %s is empty: %s labels are all 0", layer, path, name)
+    return MapPolygons(location, polygons)

@@ -1,0 +1,102 @@
+"""Reading label folders into the channels of a class setting: bevlab's (``bevlab prepare``) or PON's."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from bevlab.data.labels.io import read_label
+from bevlab.data.labels.manifest import BEVLAB_DIR, MANIFEST, PON_DIR
+from bevlab.data.labels.visibility import horizontal_fov_mask
+from bevlab.data.protocol import (
+    BIT_FOV,
+    BIT_OCCLUDED,
+    BIT_UNMAPPED,
+    OCCLUSION,
+    PON_IGNORE_BIT,
+    PON_NUSCENES_CLASSES,
+    PON_STATIC_CLASSES,
+    STATIC_CLASSES,
+    decode_bits,
+)
+from bevlab.geometry import BEVGrid
+
+
+class LabelReader:
+    """Decodes the label files of one keyframe into the channels of a class setting.
+
+    ``bevlab`` folders: static classes and masks from ``bevlab/``, objects from ``pon/``; occlusion target =
+    FOV & occluded; ``visible`` = FOV & not occluded; ``valid`` = not under an unmapped box.
+    ``pon`` folders (PON's generator: ``<token>.png`` with 14 classes + ignore): ``fov`` is PON's horizontal
+    FOV rule, ``visible`` = FOV & not ignored, ``valid`` everywhere (PON's ignore bit merges occlusion and
+    unmapped boxes, so the FOV setting cannot separate them).
+    """
+
+    def __init__(
+        self,
+        folder: str | Path,
+        fmt: str,
+        static: Sequence[str],
+        objects: Sequence[str],
+        occlusion: bool,
+        grid: BEVGrid,
+    ) -> None:
+        if fmt == "pon":
+            missing = [c for c in static if c not in PON_STATIC_CLASSES] + ([OCCLUSION] if occlusion else [])
+            if missing:
+                raise ValueError(
+                    f"classes {missing} are not in PON-generated label folders ({folder}); "
+                    f"use classes=static_object or labels made by 'bevlab prepare nuscenes'"
+                )
+        self.folder, self.fmt, self.grid = Path(folder), fmt, grid
+        self.static, self.objects, self.occlusion = tuple(static), tuple(objects), occlusion
+
+    def read(
+        self, token: str, intrinsics: np.ndarray | None = None, image_width: int | None = None
+    ) -> dict[str, np.ndarray]:
+        """``labels`` ``(K, gh, gw)`` and ``fov``, ``visible``, ``valid`` ``(gh, gw)``, all bool.
+
+        ``intrinsics`` and ``image_width`` (of the stored image) are needed for PON folders (their FOV).
+        """
+        shape = self.grid.shape
+        if self.fmt == "pon":
+            bits = decode_bits(read_label(self.folder / f"{token}.png", shape), PON_IGNORE_BIT + 1)
+            chans = [bits[PON_NUSCENES_CLASSES.index(c)] for c in (*self.static, *self.objects)]
+            fov = horizontal_fov_mask(intrinsics, image_width, self.grid)
+            return {
+                "labels": np.stack(chans),
+                "fov": fov,
+                "visible": fov & ~bits[PON_IGNORE_BIT],
+                "valid": np.ones(shape, dtype=bool),
+            }
+        bits = decode_bits(read_label(self.folder / BEVLAB_DIR / f"{token}.png", shape), BIT_UNMAPPED + 1)
+        chans = [bits[STATIC_CLASSES.index(c)] for c in self.static]
+        if self.objects:
+            pon = decode_bits(read_label(self.folder / PON_DIR / f"{token}.png", shape), PON_IGNORE_BIT)
+            chans += [pon[PON_NUSCENES_CLASSES.index(c)] for c in self.objects]
+        fov, occluded = bits[BIT_FOV], bits[BIT_OCCLUDED]
+        if self.occlusion:
+            chans.append(occluded & fov)
+        return {
+            "labels": np.stack(chans),
+            "fov": fov,
+            "visible": fov & ~occluded,
+            "valid": ~bits[BIT_UNMAPPED],
+        }
+
+    def path(self, token: str) -> Path:
+        return self.folder / (f"{token}.png" if self.fmt == "pon" else f"{BEVLAB_DIR}/{token}.png")
+
+
+def detect_label_format(folder: Path) -> str:
+    """``bevlab`` (a manifest) or ``pon`` (PON's flat ``<token>.png`` folder)."""
+    if (folder / MANIFEST).is_file():
+        return "bevlab"
+    if folder.is_dir() and next(folder.glob("*.png"), None) is not None:
+        return "pon"
+    raise ValueError(
+        f"labels {folder}: neither a bevlab label folder (no {MANIFEST}) nor a PON label folder "
+        f"(no <token>.png files)"
+    )
