@@ -172,3 +172,12 @@ def test_statistics_count_visible_cells(labelled):
     assert stats.static_visible.positive["carpark"] == carpark
     freqs = stats.frequencies()
     assert 0 < freqs["drivable_area"] < 1 and freqs["occlusion"] > 0 and freqs["walkway"] == 0
+
+
+def test_refuses_labels_of_another_grid(labelled):
+    folder, _ = labelled
+    data = folder.parent / "data"
+    before = sorted(p.stat().st_mtime_ns for p in folder.rglob("*.png"))
+    with pytest.raises(ValueError, match="the grid is .* there"):
+        prepare_nuscenes(data, "v1.0-mini", folder, grid=BEVGrid(resolution=0.5), progress=False)
+    assert sorted(p.stat().st_mtime_ns for p in folder.rglob("*.png")) == before
