@@ -1,10 +1,16 @@
-"""Label files: bevlab's PNGs round-trip, PON's writer (PIL mode "I") reads back identically, atomic writes."""
+"""Label files: PNG round trip, PON's writer (PIL) read back identically, atomic writes."""
 
 import numpy as np
 import pytest
 from PIL import Image
 
-from bevlab.data.labels.io import atomic_write_bytes, read_label, remove_stale_temp_files, try_read_label, write_label
+from bevlab.data.labels.io import (
+    atomic_write_bytes,
+    read_label,
+    remove_stale_temp_files,
+    try_read_label,
+    write_label,
+)
 
 
 def random_label(seed=0):
