@@ -81,7 +81,7 @@ def test_parallel_run_manifest_resume_and_repair(data, tmp_path, capsys):
     assert len(files) == 2 * 3 * 4
     manifest = read_manifest(out)
     assert manifest.complete and manifest.dataset_version == "v1.0-mini" and manifest.cameras == ["CAM_FRONT"]
-    assert manifest.counts == {"scenes": 3, "samples": 12, "pon_files": 12, "bevlab_files": 12}
+    assert manifest.counts == {"scenes": 3, "camera_keyframes": 12, "pon_files": 12, "bevlab_files": 12}
     stats = read_stats(out)
     assert sorted(stats) == ["scene-0001", "scene-0002", "scene-0003"]
     assert stats["scene-0002"]["CAM_FRONT"].samples == 4

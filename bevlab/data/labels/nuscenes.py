@@ -329,7 +329,7 @@ def prepare_nuscenes(
     pon_files = sum(1 for _ in (out / PON_DIR).glob("*.png"))
     manifest.counts = {
         "scenes": len(manifest.scenes),
-        "samples": sum(s.samples for cams in stats.values() for s in cams.values()),
+        "camera_keyframes": sum(s.samples for cams in stats.values() for s in cams.values()),
         "pon_files": pon_files,
         "bevlab_files": sum(1 for _ in (out / BEVLAB_DIR).glob("*.png")),
     }

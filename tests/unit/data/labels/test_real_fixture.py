@@ -1,6 +1,7 @@
 """Labels of the real nuScenes keyframe (scene-0061, CAM_FRONT); skipped when the fixture is absent."""
 
 import numpy as np
+import torch
 import pytest
 import shapely
 
@@ -79,3 +80,20 @@ def test_visibility_is_plausible(real):
     ignore = decode_bits(pon, 15)[PON_IGNORE_BIT]
     assert 0.4 < fov.mean() < 0.8 and 0.3 < ignore.mean() < 0.9
     assert not fov[:10].any()  # the ground right in front of the bumper is below the image
+
+
+def test_data_module_on_the_real_keyframe(nuscenes_real_root, tmp_path):
+    from bevlab.data import NuScenesDataModule
+
+    labels = tmp_path / "labels"
+    prepare_nuscenes(nuscenes_real_root, "v1.0-mini", labels, progress=False)
+    dm = NuScenesDataModule(str(nuscenes_real_root), "v1.0-mini", labels=str(labels), train_scenes=["scene-0061"],
+                            val_scenes=["scene-0061"], image_size=(112, 200), classes="static_object")
+    batch = next(iter(dm.val_dataloader()))
+    assert batch["images"].shape == (2 if len(dm.dataset("val")) > 1 else 1, 5, 3, 112, 200)
+    # one keyframe: every frame of the clip is that keyframe
+    assert torch.equal(batch["images"][0, 0], batch["images"][0, 4])
+    road = batch["image_labels"][0, 1, 0]  # drivable area warped into the image, 28 x 50
+    assert road[-3:, 20:30].all() and not road[:10].any()  # road just ahead at the bottom, none in the sky
+    cars = batch["image_labels"][0, 1, 4:].any(0)
+    assert cars.any() and not cars[:8].any()
