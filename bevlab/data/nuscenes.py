@@ -99,7 +99,7 @@ def index_scenes(nusc, camera: str, scenes: Sequence[str]) -> dict[str, list[Key
             records.append(
                 KeyframeRecord(
                     token=sd["token"],
-                    image=str(Path(nusc.dataroot) / sd["filename"]),
+                    image=str((Path(nusc.dataroot) / sd["filename"]).absolute()),
                     image_hw=(int(sd["height"]), int(sd["width"])),
                     intrinsics=np.asarray(calib["camera_intrinsic"], dtype=np.float64),
                     world_from_cam=world_from_sensor(nusc, sd),
