@@ -185,6 +185,7 @@ def test_killed_run_resumes_to_identical_bytes(tmp_path):
         if len(list(out.glob("*/*.png"))) >= stop_after:
             break
         time.sleep(0.005)
+    assert proc.poll() is None, f"prepare ended (exit {proc.returncode}) before it could be killed"
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     partial = snapshot(out)
