@@ -1,18 +1,24 @@
 """The label protocol: class lists, bit packing and the on-disk label files (SPEC §2).
 
-Two uint16 PNG files per (keyframe, camera), named ``<camera sample_data token>.png``:
+Two uint16 PNG files per camera frame, laid out by the dataset's :class:`LabelLayout`:
 
 - ``pon/``: PON's format, bit-compatible with labels PON's own generator wrote: bit ``k`` is
-  ``PON_NUSCENES_CLASSES[k]`` (4 static + 10 object classes), bit 14 (``PON_IGNORE_BIT``) = ignore (outside the
-  camera's horizontal FOV, LiDAR-occluded, or under a box of an unmapped category).
-- ``bevlab/``: bevlab's static file: bits 0-5 ``STATIC_CLASSES``, bit 6 ``BIT_FOV`` (inside the camera FOV),
-  bit 7 ``BIT_OCCLUDED`` (inside the FOV and LiDAR-occluded), bit 8 ``BIT_UNMAPPED`` (under a box of an
-  unmapped category).
+  ``layout.pon_classes[k]``, bit ``layout.pon_ignore_bit`` = ignore (outside the camera's horizontal FOV,
+  LiDAR-occluded, or under a box of an unmapped category). nuScenes: ``PON_NUSCENES_CLASSES`` (4 static + 10
+  object classes), ignore bit 14; Argoverse 2: drivable_area + PON's 7 Argoverse object classes, ignore bit 8.
+- ``bevlab/``: bevlab's static file: bits 0.. ``layout.static_classes`` (nuScenes: the six ``STATIC_CLASSES``;
+  Argoverse 2: ``ARGOVERSE_STATIC_CLASSES``, bits 3-5 zero), bit 6 ``BIT_FOV`` (inside the camera FOV), bit 7
+  ``BIT_OCCLUDED`` (inside the FOV and LiDAR-occluded), bit 8 ``BIT_UNMAPPED`` (under a box of an unmapped
+  category).
 
-Arrays are ``(rows, cols)`` of the BEV grid of SPEC §1 (row 0 nearest). Classes overlap freely (multi-label).
+Files are named ``<camera sample_data token>.png`` (nuScenes) and ``<log_id>/<camera>/<image timestamp
+ns>.png`` (Argoverse 2). Arrays are ``(rows, cols)`` of the BEV grid of SPEC §1 (row 0 nearest). Classes
+overlap freely (multi-label).
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -52,6 +58,79 @@ ARGOVERSE_OBJECT_CLASSES: tuple[str, ...] = (
 """PON's Argoverse object classes, in PON's order."""
 ARGOVERSE_STATIC_CLASSES: tuple[str, ...] = ("drivable_area", "ped_crossing", "lane")
 """drivable_area is PON's; ped_crossing and lane are av2 extras that no published method reports."""
+PON_ARGOVERSE_CLASSES: tuple[str, ...] = ("drivable_area", *ARGOVERSE_OBJECT_CLASSES)
+"""PON's Argoverse label file: bit 0 drivable_area, bits 1-7 the objects, bit 8 ignore."""
+
+# Argoverse 2 vector-map element of each static class
+ARGOVERSE_MAP_LAYERS: dict[str, str] = {
+    "drivable_area": "vector_drivable_areas",
+    "ped_crossing": "vector_pedestrian_crossings",
+    "lane": "vector_lane_segments",
+}
+
+ARGOVERSE2_CATEGORY_CLASSES: dict[str, str] = {
+    "REGULAR_VEHICLE": "vehicle",
+    "PEDESTRIAN": "pedestrian",
+    "OFFICIAL_SIGNALER": "pedestrian",
+    "LARGE_VEHICLE": "large_vehicle",
+    "BOX_TRUCK": "large_vehicle",
+    "TRUCK": "large_vehicle",
+    "TRUCK_CAB": "large_vehicle",
+    "BICYCLE": "bicycle",
+    "BICYCLIST": "bicycle",
+    "BUS": "bus",
+    "SCHOOL_BUS": "bus",
+    "ARTICULATED_BUS": "bus",
+    "VEHICULAR_TRAILER": "trailer",
+    "MOTORCYCLE": "motorcycle",
+    "MOTORCYCLIST": "motorcycle",
+}
+"""Argoverse 2 sensor-dataset categories -> PON's Argoverse classes (``ARGOVERSE_OBJECT_CLASSES``).
+
+PON mapped Argoverse 1 (VEHICLE and EMERGENCY_VEHICLE -> vehicle, BICYCLIST -> bicycle, MOTORCYCLIST and MOPED
+-> motorcycle; ON_ROAD_OBSTACLE, OTHER_MOVER, STROLLER, ANIMAL -> ignore). Argoverse 2 splits AV1's classes
+further; each AV2 category goes to the AV1 class it was part of. Every category not listed (ANIMAL, BOLLARD,
+CONSTRUCTION_BARREL, CONSTRUCTION_CONE, DOG, MESSAGE_BOARD_TRAILER, MOBILE_PEDESTRIAN_CROSSING_SIGN,
+RAILED_VEHICLE, SIGN, STOP_SIGN, STROLLER, TRAFFIC_LIGHT_TRAILER, WHEELCHAIR, WHEELED_DEVICE, WHEELED_RIDER, and
+any future one) is unmapped: the ignore bit. See docs/labels.md."""
+
+
+def argoverse2_class(category: str) -> str | None:
+    """PON's Argoverse class of an Argoverse 2 category, ``None`` for an unmapped one (the ignore bit)."""
+    return ARGOVERSE2_CATEGORY_CLASSES.get(category)
+
+
+@dataclass(frozen=True)
+class LabelLayout:
+    """The classes of a dataset's two label files (see the module docstring for the bit layout)."""
+
+    dataset: str
+    pon_classes: tuple[str, ...]
+    """Bits ``0 .. n-1`` of the PON file; bit ``n`` is its ignore bit."""
+    static_classes: tuple[str, ...]
+    """Bits ``0 .. m-1`` (``m <= BIT_FOV``) of the bevlab static file."""
+
+    def __post_init__(self) -> None:
+        if len(self.static_classes) > BIT_FOV or len(self.pon_classes) > 15:
+            raise ValueError(f"LabelLayout {self.dataset}: too many classes for the bit layout")
+
+    @property
+    def pon_ignore_bit(self) -> int:
+        return len(self.pon_classes)
+
+    @property
+    def object_classes(self) -> tuple[str, ...]:
+        """The PON file's object classes, in its order."""
+        return tuple(c for c in self.pon_classes if c not in self.static_classes)
+
+    @property
+    def pon_static_classes(self) -> tuple[str, ...]:
+        """The static classes the PON file holds too (PON's static classes)."""
+        return tuple(c for c in self.pon_classes if c in self.static_classes)
+
+
+NUSCENES_LAYOUT = LabelLayout("nuscenes", PON_NUSCENES_CLASSES, STATIC_CLASSES)
+ARGOVERSE2_LAYOUT = LabelLayout("argoverse2", PON_ARGOVERSE_CLASSES, ARGOVERSE_STATIC_CLASSES)
 
 
 def encode_bits(masks: np.ndarray) -> np.ndarray:

@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import io
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
 import torch
@@ -20,12 +22,13 @@ from bevlab.data.protocol import (
     BIT_FOV,
     BIT_OCCLUDED,
     BIT_UNMAPPED,
-    OBJECT_CLASSES,
-    PON_IGNORE_BIT,
-    STATIC_CLASSES,
+    NUSCENES_LAYOUT,
+    LabelLayout,
     decode_bits,
 )
 from bevlab.geometry import BEVGrid, img_from_bev, invert_rigid, warp_bev_to_image
+
+T = TypeVar("T")
 
 
 def class_colours(names: Sequence[str]) -> np.ndarray:
@@ -53,18 +56,21 @@ def render_check(
     bevlab: np.ndarray,
     grid: BEVGrid,
     title: str = "",
+    layout: LabelLayout = NUSCENES_LAYOUT,
 ) -> Path:
-    """Write one check PNG. ``image`` ``(H, W, 3)`` uint8 RGB at the size ``intrinsics`` belong to."""
+    """Write one check PNG. ``image`` ``(H, W, 3)`` uint8 RGB at the size ``intrinsics`` belong to;
+    ``world_from_cam`` in the ground frame the labels were made in."""
     import matplotlib
 
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
 
-    pon_bits = decode_bits(pon, PON_IGNORE_BIT + 1)
+    static_names, object_names = layout.static_classes, layout.object_classes
+    pon_bits = decode_bits(pon, layout.pon_ignore_bit + 1)
     bits = decode_bits(bevlab, BIT_UNMAPPED + 1)
-    static = bits[: len(STATIC_CLASSES)]
-    objects = pon_bits[4:PON_IGNORE_BIT]
-    s_col, o_col = class_colours(STATIC_CLASSES), class_colours(OBJECT_CLASSES)
+    static = bits[: len(static_names)]
+    objects = pon_bits[[layout.pon_classes.index(c) for c in object_names]]
+    s_col, o_col = class_colours(static_names), class_colours(object_names)
 
     # labels warped into the image with the exact homography of this camera's own BEV frame
     h, w = image.shape[:2]
@@ -73,11 +79,7 @@ def render_check(
     stack = torch.from_numpy(np.concatenate([static, objects]).astype(np.float32))[None]
     warped, valid = warp_bev_to_image(stack, hom, grid, (h, w), (h, w), mode="nearest")
     warped = warped[0].numpy() > 0.5
-    overlay = composite(
-        np.concatenate([warped[: len(STATIC_CLASSES)], warped[len(STATIC_CLASSES) :]]),
-        np.concatenate([s_col, o_col]),
-        background=np.nan,
-    )
+    overlay = composite(warped, np.concatenate([s_col, o_col]), background=np.nan)
     painted = ~np.isnan(overlay[..., 0])
     picture = image.astype(np.float64) / 255.0
     picture[painted] = 0.5 * picture[painted] + 0.5 * overlay[painted]
@@ -86,7 +88,7 @@ def render_check(
     masks[..., 0] = bits[BIT_OCCLUDED]
     masks[..., 1] = bits[BIT_FOV] & ~bits[BIT_OCCLUDED]
     masks[..., 2] = bits[BIT_UNMAPPED]
-    ignore = pon_bits[PON_IGNORE_BIT]
+    ignore = pon_bits[layout.pon_ignore_bit]
 
     fig, axes = plt.subplots(1, 5, figsize=(22, 4.6), gridspec_kw={"width_ratios": [1.9, 1, 1, 1, 1]})
     extent = (grid.x_min, grid.x_max, grid.z_min, grid.z_max)
@@ -94,8 +96,8 @@ def render_check(
     axes[0].grid(False)
     axes[0].set_title("image + labels warped into it")
     panels = [
-        (composite(static, s_col), "static classes (bevlab file)", STATIC_CLASSES, s_col),
-        (composite(objects, o_col), "objects (PON file)", OBJECT_CLASSES, o_col),
+        (composite(static, s_col), "static classes (bevlab file)", static_names, s_col),
+        (composite(objects, o_col), "objects (PON file)", object_names, o_col),
         (masks, "FOV visible (green), occluded (red), unmapped (blue)", (), ()),
         (np.where(ignore[..., None], 0.3, 1.0) * np.ones(3), "PON ignore bit (dark)", (), ()),
     ]
@@ -121,45 +123,63 @@ def render_check(
     return path
 
 
-def pick_evenly(tokens: Sequence[str], k: int) -> list[str]:
-    """``k`` tokens spread evenly over ``tokens`` (deterministic)."""
+def pick_evenly(tokens: Sequence[T], k: int) -> list[T]:
+    """``k`` items spread evenly over ``tokens`` (deterministic)."""
     if k <= 0 or not tokens:
         return []
     idx = np.unique(np.linspace(0, len(tokens) - 1, min(k, len(tokens))).round().astype(int))
     return [tokens[i] for i in idx]
 
 
-def render_checks(nusc, out: str | Path, tokens: Sequence[str], k: int, grid: BEVGrid) -> list[Path]:
-    """Render ``k`` of the camera keyframes ``tokens`` of a nuScenes label folder into ``out/check/``."""
+@dataclass(frozen=True)
+class CheckFrame:
+    """One labelled camera frame to render: where its image and labels are and its geometry."""
+
+    key: str
+    """The label file's name (without ``.png``)."""
+    image: Path
+    intrinsics: np.ndarray
+    """``(3, 3)`` K of the stored image."""
+    world_from_cam: np.ndarray
+    """``(4, 4)`` in the ground frame the labels were made in."""
+    title: str
+
+
+def render_checks(
+    frames: Sequence[CheckFrame],
+    out: str | Path,
+    k: int,
+    grid: BEVGrid,
+    layout: LabelLayout = NUSCENES_LAYOUT,
+) -> list[Path]:
+    """Render ``k`` of ``frames`` (spread evenly) of a label folder into ``out/check/<key>.png``."""
     import cv2
 
-    from bevlab.data.labels.nuscenes import read_camera_labels, world_from_sensor
+    from bevlab.data.labels.io import read_label
+    from bevlab.data.labels.manifest import BEVLAB_DIR, PON_DIR
 
     out = Path(out)
-    (out / CHECK_DIR).mkdir(parents=True, exist_ok=True)
     paths = []
-    for token in pick_evenly(tokens, k):
-        sd = nusc.get("sample_data", token)
-        image_path = Path(nusc.dataroot) / sd["filename"]
-        bgr = cv2.imread(str(image_path), cv2.IMREAD_COLOR)
+    for frame in pick_evenly(list(frames), k):
+        bgr = cv2.imread(str(frame.image), cv2.IMREAD_COLOR)
         if bgr is None:
-            raise ValueError(f"--check: image {image_path} of sample_data {token} is missing or unreadable")
-        calib = nusc.get("calibrated_sensor", sd["calibrated_sensor_token"])
-        pon, bevlab = read_camera_labels(out, token, grid)
-        scene = nusc.get("scene", nusc.get("sample", sd["sample_token"])["scene_token"])["name"]
+            raise ValueError(f"--check: image {frame.image} of {frame.key} is missing or unreadable")
+        path = out / CHECK_DIR / f"{frame.key.replace('/', '_')}.png"
+        path.parent.mkdir(parents=True, exist_ok=True)
         paths.append(
             render_check(
-                out / CHECK_DIR / f"{token}.png",
+                path,
                 bgr[..., ::-1].copy(),
-                np.asarray(calib["camera_intrinsic"]),
-                world_from_sensor(nusc, sd),
-                pon,
-                bevlab,
+                frame.intrinsics,
+                frame.world_from_cam,
+                read_label(out / PON_DIR / f"{frame.key}.png", grid.shape),
+                read_label(out / BEVLAB_DIR / f"{frame.key}.png", grid.shape),
                 grid,
-                title=f"{scene}  {sd['channel']}  {token}",
+                title=frame.title,
+                layout=layout,
             )
         )
     return paths
 
 
-__all__ = ["class_colours", "composite", "pick_evenly", "render_check", "render_checks"]
+__all__ = ["CheckFrame", "class_colours", "composite", "pick_evenly", "render_check", "render_checks"]

@@ -39,11 +39,12 @@ def atomic_write_json(path: str | Path, obj: Any) -> None:
 
 
 def remove_stale_temp_files(folder: str | Path) -> int:
-    """Delete temp files a killed run left in ``folder`` (only names this module makes); returns the count."""
+    """Delete temp files a killed run left in ``folder`` and its subfolders (only names this module makes);
+    returns the count."""
     folder = Path(folder)
     if not folder.is_dir():
         return 0
-    stale = [p for p in folder.iterdir() if p.name.startswith(".") and p.name.endswith(TEMP_SUFFIX)]
+    stale = [p for p in folder.rglob(f".*{TEMP_SUFFIX}") if p.is_file()]
     for p in stale:
         p.unlink(missing_ok=True)
     return len(stale)

@@ -5,9 +5,12 @@ A label folder written by ``bevlab prepare`` holds::
     manifest.json   what made it: generator version, dataset and version, grid, file formats, cameras, scenes,
                     counts; ``complete`` is false while a run is under way (or was interrupted)
     stats.json      per scene and camera: labelled cells and positive cells per class (focal-loss alpha)
-    pon/<token>.png     PON's 14 classes + ignore (bit-compatible with PON's generator)
-    bevlab/<token>.png  bevlab's static file (6 static classes, FOV, occluded, unmapped)
+    pon/<key>.png       PON's classes + ignore (bit-compatible with PON's generator)
+    bevlab/<key>.png    bevlab's static file (static classes, FOV, occluded, unmapped)
     check/*.png         renders made by ``--check K``
+
+``<key>`` is the camera sample_data token (nuScenes) or ``<log_id>/<camera>/<image timestamp ns>``
+(Argoverse 2); :class:`~bevlab.data.protocol.LabelLayout` gives each dataset's classes.
 
 A folder made by PON's own generator is just ``<token>.png`` files (no manifest).
 """
@@ -27,10 +30,9 @@ from bevlab.data.protocol import (
     BIT_FOV,
     BIT_OCCLUDED,
     BIT_UNMAPPED,
+    NUSCENES_LAYOUT,
     OCCLUSION,
-    PON_IGNORE_BIT,
-    PON_NUSCENES_CLASSES,
-    STATIC_CLASSES,
+    LabelLayout,
     decode_bits,
 )
 from bevlab.geometry import BEVGrid
@@ -45,12 +47,12 @@ GENERATOR_VERSION = 1
 """Bumped whenever label content changes for the same inputs; folders of another version are refused."""
 
 
-def file_formats() -> dict[str, Any]:
+def file_formats(layout: LabelLayout = NUSCENES_LAYOUT) -> dict[str, Any]:
     """The bit layouts of both label files, as recorded in the manifest."""
     return {
-        PON_DIR: {"classes": list(PON_NUSCENES_CLASSES), "ignore_bit": PON_IGNORE_BIT},
+        PON_DIR: {"classes": list(layout.pon_classes), "ignore_bit": layout.pon_ignore_bit},
         BEVLAB_DIR: {
-            "classes": list(STATIC_CLASSES),
+            "classes": list(layout.static_classes),
             "fov_bit": BIT_FOV,
             "occluded_bit": BIT_OCCLUDED,
             "unmapped_bit": BIT_UNMAPPED,
@@ -70,6 +72,8 @@ class Manifest:
     counts: dict[str, int] = field(default_factory=dict)
     complete: bool = False
     bevlab_version: str = ""
+    options: dict[str, Any] = field(default_factory=dict)
+    """Generator options that change which frames are labelled (Argoverse 2: ``every``); must match."""
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -84,6 +88,7 @@ class Manifest:
             "scenes": sorted(self.scenes),
             "counts": dict(self.counts),
             "complete": self.complete,
+            "options": dict(self.options),
         }
 
     @classmethod
@@ -100,6 +105,7 @@ class Manifest:
                 counts=dict(d.get("counts", {})),
                 complete=bool(d.get("complete", False)),
                 bevlab_version=str(d.get("bevlab_version", "")),
+                options=dict(d.get("options", {})),
             )
         except (KeyError, TypeError, ValueError) as err:
             raise ValueError(
@@ -118,6 +124,8 @@ class Manifest:
             return f"the grid is {other.grid} there, {self.grid} here"
         if self.formats != other.formats:
             return "the label file formats differ"
+        if self.options != other.options:
+            return f"the options are {other.options} there, {self.options} here"
         return None
 
 
@@ -156,7 +164,7 @@ class ClassCounts:
 
 @dataclass
 class SceneStats:
-    """Counts of one scene and camera for both files: PON's 14 classes on non-ignored cells; bevlab's six
+    """Counts of one scene and camera for both files: the PON file's classes on non-ignored cells; bevlab's
     static classes on visible cells (FOV, not occluded, not unmapped) and occlusion on FOV cells."""
 
     samples: int = 0
@@ -187,13 +195,13 @@ class SceneStats:
             ClassCounts.from_dict(d["occlusion_fov"]),
         )
 
-    def frequencies(self) -> dict[str, float]:
+    def frequencies(self, layout: LabelLayout = NUSCENES_LAYOUT) -> dict[str, float]:
         """Positive fraction per class: static classes on visible cells (bevlab file), objects on PON's
         non-ignored cells, ``occlusion`` on FOV cells."""
         out: dict[str, float] = {}
-        for name in PON_NUSCENES_CLASSES[4:]:
+        for name in layout.object_classes:
             out[name] = self.pon.positive.get(name, 0) / max(self.pon.cells, 1)
-        for name in STATIC_CLASSES:
+        for name in layout.static_classes:
             out[name] = self.static_visible.positive.get(name, 0) / max(self.static_visible.cells, 1)
         out[OCCLUSION] = self.occlusion_fov.positive.get(OCCLUSION, 0) / max(self.occlusion_fov.cells, 1)
         return out
@@ -235,10 +243,10 @@ def total_stats(
     return total
 
 
-def sample_stats(pon: np.ndarray, bevlab: np.ndarray) -> SceneStats:
+def sample_stats(pon: np.ndarray, bevlab: np.ndarray, layout: LabelLayout = NUSCENES_LAYOUT) -> SceneStats:
     """Class counts of one keyframe's two label files (see :class:`SceneStats`)."""
-    pon_bits = decode_bits(pon, PON_IGNORE_BIT + 1)
-    pon_valid = ~pon_bits[PON_IGNORE_BIT]
+    pon_bits = decode_bits(pon, layout.pon_ignore_bit + 1)
+    pon_valid = ~pon_bits[layout.pon_ignore_bit]
     bits = decode_bits(bevlab, BIT_UNMAPPED + 1)
     fov, occluded, unmapped = bits[BIT_FOV], bits[BIT_OCCLUDED], bits[BIT_UNMAPPED]
     visible = fov & ~occluded & ~unmapped
@@ -247,11 +255,11 @@ def sample_stats(pon: np.ndarray, bevlab: np.ndarray) -> SceneStats:
         samples=1,
         pon=ClassCounts(
             int(pon_valid.sum()),
-            {name: int((pon_bits[k] & pon_valid).sum()) for k, name in enumerate(PON_NUSCENES_CLASSES)},
+            {name: int((pon_bits[k] & pon_valid).sum()) for k, name in enumerate(layout.pon_classes)},
         ),
         static_visible=ClassCounts(
             int(visible.sum()),
-            {name: int((bits[k] & visible).sum()) for k, name in enumerate(STATIC_CLASSES)},
+            {name: int((bits[k] & visible).sum()) for k, name in enumerate(layout.static_classes)},
         ),
         occlusion_fov=ClassCounts(int(fov_valid.sum()), {OCCLUSION: int((occluded & fov_valid).sum())}),
     )

@@ -10,27 +10,28 @@ docs/labels.md.
 from __future__ import annotations
 
 import logging
-import multiprocessing as mp
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from bevlab.data.labels.io import read_label, remove_stale_temp_files, try_read_label, write_label
-from bevlab.data.labels.manifest import (
-    BEVLAB_DIR,
-    PON_DIR,
-    Manifest,
-    SceneStats,
-    read_manifest,
-    read_stats,
-    sample_stats,
-    write_stats,
+from bevlab.data.labels.check import CheckFrame, render_checks
+from bevlab.data.labels.folder import (
+    PrepareReport,
+    SceneResult,
+    check_options,
+    finish_label_folder,
+    open_label_folder,
+    read_camera_labels,
+    run_scenes,
+    write_or_keep,
 )
+from bevlab.data.labels.manifest import Manifest, SceneStats
 from bevlab.data.labels.maps import MapPolygons, load_map_polygons
-from bevlab.data.labels.render import CameraKeyframe, bev_patch_world, render_camera_labels
+from bevlab.data.labels.render import CameraKeyframe, CameraLabels, bev_patch_world, render_camera_labels
+from bevlab.data.protocol import NUSCENES_LAYOUT
 from bevlab.geometry import BEVGrid
 
 log = logging.getLogger("bevlab.prepare")
@@ -123,15 +124,6 @@ class _Job:
     overwrite: bool
 
 
-@dataclass
-class SceneResult:
-    scene: str
-    stats: dict[str, SceneStats]
-    written: int = 0
-    kept: int = 0
-    tokens: list[str] = field(default_factory=list)
-
-
 _STATE: dict = {}
 """Per-process state: the loaded NuScenes, the maps by location and the job (inherited by forked workers)."""
 
@@ -156,62 +148,38 @@ def process_scene(scene_name: str, job: _Job) -> SceneResult:
     scene = next(s for s in nusc.scene if s["name"] == scene_name)
     location = nusc.get("log", scene["log_token"])["location"]
     maps = _maps_for(location, job)
-    out = Path(job.out)
     result = SceneResult(scene_name, {cam: SceneStats() for cam in job.cameras})
     for sample in scene_samples(nusc, scene):
-        lidar: np.ndarray | None = None
+        lidar: list[np.ndarray] = []
+
+        def render(cam_sd: dict, sample: dict = sample, lidar: list = lidar) -> CameraLabels:
+            if not lidar:
+                if LIDAR not in sample["data"]:
+                    raise ValueError(f"sample {sample['token']} of {scene_name} has no {LIDAR} sweep")
+                lidar.append(lidar_points_world(nusc, nusc.get("sample_data", sample["data"][LIDAR])))
+            frame = camera_keyframe(nusc, cam_sd, lidar[0])
+            return render_camera_labels(
+                frame, maps.query(bev_patch_world(frame.world_from_cam, job.grid)), job.grid
+            )
+
         for cam in job.cameras:
             if cam not in sample["data"]:
                 raise ValueError(f"sample {sample['token']} of {scene_name} has no {cam} (--cameras)")
             cam_sd = nusc.get("sample_data", sample["data"][cam])
-            token = cam_sd["token"]
-            paths = (out / PON_DIR / f"{token}.png", out / BEVLAB_DIR / f"{token}.png")
-            labels = None if job.overwrite else [try_read_label(p, job.grid.shape) for p in paths]
-            if labels is None or any(lab is None for lab in labels):
-                if lidar is None:
-                    if LIDAR not in sample["data"]:
-                        raise ValueError(f"sample {sample['token']} of {scene_name} has no {LIDAR} sweep")
-                    lidar = lidar_points_world(nusc, nusc.get("sample_data", sample["data"][LIDAR]))
-                frame = camera_keyframe(nusc, cam_sd, lidar)
-                rendered = render_camera_labels(
-                    frame, maps.query(bev_patch_world(frame.world_from_cam, job.grid)), job.grid
-                )
-                labels = [rendered.pon_file(), rendered.bevlab_file()]
-                for path, label in zip(paths, labels, strict=True):
-                    write_label(path, label)
-                result.written += 1
-            else:
-                result.kept += 1
-            result.stats[cam].add(sample_stats(*labels))
-            result.tokens.append(token)
+            write_or_keep(
+                job.out,
+                cam_sd["token"],
+                job.grid,
+                job.overwrite,
+                lambda cam_sd=cam_sd: render(cam_sd),
+                result,
+                cam,
+                NUSCENES_LAYOUT,
+            )
     return result
 
 
-def _process_scene_in_worker(args: tuple[str, _Job]) -> SceneResult:
-    return process_scene(*args)
-
-
-def _init_worker() -> None:
-    # a forked child must not enter the OpenMP thread team its parent started (it would hang); the work is
-    # parallel over processes anyway
-    import torch
-
-    torch.set_num_threads(1)
-
-
 # ------------------------------------------------------------------------------------------- the command
-@dataclass
-class PrepareReport:
-    out: Path
-    scenes: int
-    samples: int
-    written: int
-    kept: int
-    seconds: float
-    tokens: list[str]
-    check_files: list[Path] = field(default_factory=list)
-
-
 def _select_scenes(nusc, scenes: Sequence[str] | None) -> list[str]:
     names = [s["name"] for s in nusc.scene]
     if not scenes:
@@ -235,37 +203,6 @@ def _check_cameras(nusc, cameras: Sequence[str]) -> None:
         )
 
 
-def open_label_folder(out: Path, manifest: Manifest) -> Manifest:
-    """Create or reuse ``out``; refuse a folder whose labels were made for another dataset version or grid."""
-    if out.exists() and not out.is_dir():
-        raise ValueError(f"--out {out} exists and is not a folder")
-    existing = read_manifest(out) if out.is_dir() else None
-    if (
-        existing is None
-        and out.is_dir()
-        and any((out / d).is_dir() and any((out / d).iterdir()) for d in (PON_DIR, BEVLAB_DIR))
-    ):
-        raise ValueError(
-            f"--out {out} holds label files but no manifest.json: not a bevlab label folder; "
-            f"choose another --out"
-        )
-    if existing is not None:
-        problem = manifest.mismatch(existing)
-        if problem:
-            raise ValueError(
-                f"--out {out} holds labels of another kind ({problem}); refusing to mix them: "
-                f"choose another --out or delete that folder"
-            )
-        manifest.cameras = sorted(set(existing.cameras) | set(manifest.cameras))
-        manifest.scenes = sorted(set(existing.scenes))
-    for d in (PON_DIR, BEVLAB_DIR):
-        (out / d).mkdir(parents=True, exist_ok=True)
-        removed = remove_stale_temp_files(out / d)
-        if removed:
-            log.info("removed %d temp files an interrupted run left in %s", removed, out / d)
-    return manifest
-
-
 def prepare_nuscenes(
     dataroot: str | Path,
     version: str,
@@ -285,10 +222,7 @@ def prepare_nuscenes(
     dataroot, out = Path(dataroot), Path(out)
     if not dataroot.is_dir():
         raise ValueError(f"--dataroot {dataroot} is not a folder")
-    if workers < 1:
-        raise ValueError(f"--workers must be >= 1, got {workers}")
-    if check < 0:
-        raise ValueError(f"--check must be >= 0, got {check}")
+    check_options(workers, check)
     cameras = tuple(dict.fromkeys(cameras))
     if not cameras:
         raise ValueError("--cameras: give at least one camera")
@@ -312,29 +246,8 @@ def prepare_nuscenes(
     ):
         _maps_for(loc, job)
 
-    import torch
-
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)  # tiny tensors: extra threads only contend (100x slower on a loaded machine)
-    try:
-        results = _run(names, job, workers, progress)
-    finally:
-        torch.set_num_threads(threads)
-
-    stats = read_stats(out)
-    for r in results:
-        stats.setdefault(r.scene, {}).update(r.stats)
-    write_stats(out, stats)
-    manifest.scenes = sorted(set(manifest.scenes) | set(names))
-    pon_files = sum(1 for _ in (out / PON_DIR).glob("*.png"))
-    manifest.counts = {
-        "scenes": len(manifest.scenes),
-        "camera_keyframes": sum(s.samples for cams in stats.values() for s in cams.values()),
-        "pon_files": pon_files,
-        "bevlab_files": sum(1 for _ in (out / BEVLAB_DIR).glob("*.png")),
-    }
-    manifest.complete = True
-    manifest.write(out)
+    results = run_scenes(process_scene, names, job, workers, progress, version)
+    finish_label_folder(out, manifest, names, results)
     tokens = [t for r in results for t in r.tokens]
     report = PrepareReport(
         out,
@@ -346,47 +259,27 @@ def prepare_nuscenes(
         tokens,
     )
     if check:
-        from bevlab.data.labels.check import render_checks
-
-        report.check_files = render_checks(nusc, out, tokens, check, grid)
+        report.check_files = render_checks(check_frames(nusc, tokens), out, check, grid)
     return report
 
 
-def _run(names: list[str], job: _Job, workers: int, progress: bool) -> list[SceneResult]:
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
-
-    columns = (
-        TextColumn("[bold]labels[/bold] {task.description}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TextColumn("scenes"),
-        TimeRemainingColumn(),
-    )
-    results: list[SceneResult] = []
-    with Progress(*columns, disable=not progress, transient=False) as bar:
-        task = bar.add_task(job.version, total=len(names))
-        if workers == 1 or len(names) == 1:
-            for name in names:
-                results.append(process_scene(name, job))
-                bar.advance(task)
-        else:
-            method = "fork" if "fork" in mp.get_all_start_methods() else None
-            with mp.get_context(method).Pool(min(workers, len(names)), initializer=_init_worker) as pool:
-                for r in pool.imap_unordered(_process_scene_in_worker, [(n, job) for n in names]):
-                    results.append(r)
-                    bar.advance(task)
-    return sorted(results, key=lambda r: r.scene)
-
-
-def read_camera_labels(
-    folder: str | Path, token: str, grid: BEVGrid = BEVGrid()
-) -> tuple[np.ndarray, np.ndarray]:
-    """Both label files of one camera keyframe of a bevlab label folder (``pon``, ``bevlab``)."""
-    folder = Path(folder)
-    return (
-        read_label(folder / PON_DIR / f"{token}.png", grid.shape),
-        read_label(folder / BEVLAB_DIR / f"{token}.png", grid.shape),
-    )
+def check_frames(nusc, tokens: Sequence[str]) -> list[CheckFrame]:
+    """The :class:`CheckFrame` of camera sample_data ``tokens`` (for ``--check``)."""
+    frames = []
+    for token in tokens:
+        sd = nusc.get("sample_data", token)
+        calib = nusc.get("calibrated_sensor", sd["calibrated_sensor_token"])
+        scene = nusc.get("scene", nusc.get("sample", sd["sample_token"])["scene_token"])["name"]
+        frames.append(
+            CheckFrame(
+                token,
+                Path(nusc.dataroot) / sd["filename"],
+                np.asarray(calib["camera_intrinsic"], dtype=np.float64),
+                world_from_sensor(nusc, sd),
+                f"{scene}  {sd['channel']}  {token}",
+            )
+        )
+    return frames
 
 
 __all__ = [
@@ -394,6 +287,7 @@ __all__ = [
     "PrepareReport",
     "camera_keyframe",
     "load_nuscenes",
+    "open_label_folder",
     "prepare_nuscenes",
     "process_scene",
     "read_camera_labels",

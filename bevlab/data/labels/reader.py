@@ -14,11 +14,9 @@ from bevlab.data.protocol import (
     BIT_FOV,
     BIT_OCCLUDED,
     BIT_UNMAPPED,
+    NUSCENES_LAYOUT,
     OCCLUSION,
-    PON_IGNORE_BIT,
-    PON_NUSCENES_CLASSES,
-    PON_STATIC_CLASSES,
-    STATIC_CLASSES,
+    LabelLayout,
     decode_bits,
 )
 from bevlab.geometry import BEVGrid
@@ -32,6 +30,7 @@ class LabelReader:
     ``pon`` folders (PON's generator: ``<token>.png`` with 14 classes + ignore): ``fov`` is PON's horizontal
     FOV rule, ``visible`` = FOV & not ignored, ``valid`` everywhere (PON's ignore bit merges occlusion and
     unmapped boxes, so the FOV setting cannot separate them).
+    ``layout`` gives the dataset's classes and bits (default nuScenes).
     """
 
     def __init__(
@@ -42,15 +41,26 @@ class LabelReader:
         objects: Sequence[str],
         occlusion: bool,
         grid: BEVGrid,
+        layout: LabelLayout = NUSCENES_LAYOUT,
     ) -> None:
         if fmt == "pon":
-            missing = [c for c in static if c not in PON_STATIC_CLASSES] + ([OCCLUSION] if occlusion else [])
+            missing = [c for c in static if c not in layout.pon_static_classes] + (
+                [OCCLUSION] if occlusion else []
+            )
             if missing:
                 raise ValueError(
                     f"classes {missing} are not in PON-generated label folders ({folder}); "
                     f"use classes=static_object or labels made by 'bevlab prepare nuscenes'"
                 )
-        self.folder, self.fmt, self.grid = Path(folder), fmt, grid
+        unknown = [c for c in static if c not in layout.static_classes] + [
+            c for c in objects if c not in layout.object_classes
+        ]
+        if unknown:
+            raise ValueError(
+                f"classes {unknown} are not {layout.dataset} classes (static: "
+                f"{', '.join(layout.static_classes)}; objects: {', '.join(layout.object_classes)})"
+            )
+        self.folder, self.fmt, self.grid, self.layout = Path(folder), fmt, grid, layout
         self.static, self.objects, self.occlusion = tuple(static), tuple(objects), occlusion
 
     def read(
@@ -61,21 +71,22 @@ class LabelReader:
         ``intrinsics`` and ``image_width`` (of the stored image) are needed for PON folders (their FOV).
         """
         shape = self.grid.shape
+        pon_classes, ignore_bit = self.layout.pon_classes, self.layout.pon_ignore_bit
         if self.fmt == "pon":
-            bits = decode_bits(read_label(self.folder / f"{token}.png", shape), PON_IGNORE_BIT + 1)
-            chans = [bits[PON_NUSCENES_CLASSES.index(c)] for c in (*self.static, *self.objects)]
+            bits = decode_bits(read_label(self.folder / f"{token}.png", shape), ignore_bit + 1)
+            chans = [bits[pon_classes.index(c)] for c in (*self.static, *self.objects)]
             fov = horizontal_fov_mask(intrinsics, image_width, self.grid)
             return {
                 "labels": np.stack(chans),
                 "fov": fov,
-                "visible": fov & ~bits[PON_IGNORE_BIT],
+                "visible": fov & ~bits[ignore_bit],
                 "valid": np.ones(shape, dtype=bool),
             }
         bits = decode_bits(read_label(self.folder / BEVLAB_DIR / f"{token}.png", shape), BIT_UNMAPPED + 1)
-        chans = [bits[STATIC_CLASSES.index(c)] for c in self.static]
+        chans = [bits[self.layout.static_classes.index(c)] for c in self.static]
         if self.objects:
-            pon = decode_bits(read_label(self.folder / PON_DIR / f"{token}.png", shape), PON_IGNORE_BIT)
-            chans += [pon[PON_NUSCENES_CLASSES.index(c)] for c in self.objects]
+            pon = decode_bits(read_label(self.folder / PON_DIR / f"{token}.png", shape), ignore_bit)
+            chans += [pon[pon_classes.index(c)] for c in self.objects]
         fov, occluded = bits[BIT_FOV], bits[BIT_OCCLUDED]
         if self.occlusion:
             chans.append(occluded & fov)

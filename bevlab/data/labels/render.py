@@ -21,10 +21,8 @@ from bevlab.data.protocol import (
     BIT_FOV,
     BIT_OCCLUDED,
     BIT_UNMAPPED,
-    OBJECT_CLASSES,
-    PON_IGNORE_BIT,
-    PON_NUSCENES_CLASSES,
-    STATIC_CLASSES,
+    NUSCENES_LAYOUT,
+    LabelLayout,
     encode_bits,
 )
 from bevlab.geometry import BEVGrid, ground2d_from_bev
@@ -35,17 +33,17 @@ class CameraKeyframe:
     """Everything the labels of one camera keyframe depend on."""
 
     token: str
-    """The camera's sample_data token (the label file's name)."""
+    """The label file's name (nuScenes: the camera's sample_data token; Argoverse 2: log/camera/timestamp)."""
     intrinsics: np.ndarray
     """``(3, 3)`` K of the stored image."""
     world_from_cam: np.ndarray
-    """``(4, 4)`` camera pose (ego pose @ calibration)."""
+    """``(4, 4)`` camera pose in the world frame (a ground frame: plane z = 0 is the road)."""
     image_hw: tuple[int, int]
     """Stored image size (H, W)."""
     box_footprints: np.ndarray = field(default_factory=lambda: np.zeros((0, 4, 2)))
     """``(n, 4, 2)`` world ``(X, Y)`` of each box's four bottom corners."""
     box_classes: Sequence[str | None] = ()
-    """Detection class of each box (``OBJECT_CLASSES``) or ``None`` for an unmapped category."""
+    """Object class of each box (``layout.object_classes``) or ``None`` for an unmapped category."""
     lidar_world: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     """``(n, 3)`` one keyframe LiDAR sweep in the world frame."""
 
@@ -60,18 +58,21 @@ class CameraLabels:
     horizontal_fov: np.ndarray
     fov: np.ndarray
     occluded: np.ndarray
+    layout: LabelLayout = NUSCENES_LAYOUT
 
     def pon_file(self) -> np.ndarray:
-        """PON's uint16 label: bits 0-13 ``PON_NUSCENES_CLASSES``, bit 14 ignore."""
-        masks = [self.static[c] if c in self.static else self.objects[c] for c in PON_NUSCENES_CLASSES]
+        """PON's uint16 label: bits ``0 .. n-1`` ``layout.pon_classes``, bit ``n`` ignore."""
+        masks = [self.static[c] if c in self.static else self.objects[c] for c in self.layout.pon_classes]
         ignore = ~self.horizontal_fov | self.occluded | self.unmapped
-        assert len(masks) == PON_IGNORE_BIT
         return encode_bits(np.stack([*masks, ignore]))
 
     def bevlab_file(self) -> np.ndarray:
-        """bevlab's static uint16 label: bits 0-5 ``STATIC_CLASSES``, 6 FOV, 7 FOV & occluded, 8 unmapped."""
-        masks = [self.static[c] for c in STATIC_CLASSES]
-        assert len(masks) == BIT_FOV and BIT_OCCLUDED == BIT_FOV + 1 and BIT_UNMAPPED == BIT_FOV + 2
+        """bevlab's static uint16 label: bits ``0 ..`` ``layout.static_classes``, 6 FOV, 7 FOV & occluded,
+        8 unmapped."""
+        masks = [self.static[c] for c in self.layout.static_classes]
+        empty = np.zeros(self.fov.shape, dtype=bool)
+        masks += [empty] * (BIT_FOV - len(masks))
+        assert BIT_OCCLUDED == BIT_FOV + 1 and BIT_UNMAPPED == BIT_FOV + 2
         return encode_bits(np.stack([*masks, self.fov, self.fov & self.occluded, self.unmapped]))
 
 
@@ -98,24 +99,26 @@ def render_camera_labels(
     frame: CameraKeyframe,
     static_polygons: Mapping[str, Sequence[BaseGeometry]],
     grid: BEVGrid = BEVGrid(),
+    layout: LabelLayout = NUSCENES_LAYOUT,
 ) -> CameraLabels:
     """All masks of one camera keyframe.
 
     Args:
         frame: the keyframe's calibration, pose, boxes and LiDAR sweep.
-        static_polygons: world polygons near the camera per static class (names of ``STATIC_CLASSES``; a
-            missing class is empty).
+        static_polygons: world polygons near the camera per static class (names of ``layout.static_classes``;
+            a missing class is empty).
         grid: the BEV grid (default: PON's).
+        layout: the dataset's classes (default: nuScenes).
     """
-    unknown = set(static_polygons) - set(STATIC_CLASSES)
+    unknown = set(static_polygons) - set(layout.static_classes)
     if unknown:
         raise ValueError(
             f"render_camera_labels: unknown static classes {sorted(unknown)}; "
-            f"expected names of {STATIC_CLASSES}"
+            f"expected names of {layout.static_classes}"
         )
     bev_from_world = bev_from_world2d(frame.world_from_cam)
     static = {}
-    for name in STATIC_CLASSES:
+    for name in layout.static_classes:
         polys = list(static_polygons.get(name, ()))
         static[name] = (
             rasterise_polygons(_to_bev(polys, bev_from_world), grid)
@@ -131,12 +134,12 @@ def render_camera_labels(
         )
     bev_corners = footprints @ bev_from_world[:2, :2].T + bev_from_world[:2, 2]
     names = np.array([c if c is not None else "" for c in frame.box_classes], dtype=object)
-    bad = set(names.tolist()) - set(OBJECT_CLASSES) - {""}
+    bad = set(names.tolist()) - set(layout.object_classes) - {""}
     if bad:
         raise ValueError(
             f"render_camera_labels: unknown object classes {sorted(bad)} (keyframe {frame.token})"
         )
-    objects = {name: rasterise_quads(bev_corners[names == name], grid) for name in OBJECT_CLASSES}
+    objects = {name: rasterise_quads(bev_corners[names == name], grid) for name in layout.object_classes}
     unmapped = rasterise_quads(bev_corners[names == ""], grid)
 
     cam_from_world = np.linalg.inv(np.asarray(frame.world_from_cam, dtype=np.float64))
@@ -149,4 +152,5 @@ def render_camera_labels(
         horizontal_fov=horizontal_fov_mask(frame.intrinsics, frame.image_hw[1], grid),
         fov=true_fov_mask(frame.intrinsics, frame.world_from_cam, frame.image_hw, grid),
         occluded=occlusion_mask(points_cam, grid),
+        layout=layout,
     )
