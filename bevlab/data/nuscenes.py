@@ -11,18 +11,14 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
-import cv2
 import numpy as np
-import torch
-from torch.utils.data import DataLoader, Dataset
 
-from bevlab.data.base import BEVDataModule
-from bevlab.data.clips import ClipSampler
-from bevlab.data.labels.manifest import MANIFEST, read_manifest, read_stats, total_stats
+from bevlab.data.clip_dataset import ClipDataset, FrameRecord, KeyframeRecord, load_image
+from bevlab.data.clip_module import ClipDataModule
+from bevlab.data.labels.manifest import MANIFEST, read_manifest
 from bevlab.data.labels.reader import LabelReader, detect_label_format
 from bevlab.data.protocol import (
     OBJECT_CLASSES,
@@ -30,7 +26,7 @@ from bevlab.data.protocol import (
     PON_STATIC_CLASSES,
     STATIC_CLASSES,
 )
-from bevlab.geometry import BEVGrid, img_from_bev, invert_rigid, scale_intrinsics, warp_bev_to_image
+from bevlab.geometry import BEVGrid
 
 log = logging.getLogger("bevlab.data")
 
@@ -68,27 +64,12 @@ def resolve_classes(classes: str | Sequence[str]) -> tuple[tuple[str, ...], tupl
 
 
 # ----------------------------------------------------------------------------------------------- the index
-@dataclass(frozen=True)
-class KeyframeRecord:
-    """What a clip needs of one camera keyframe (small and picklable; no devkit object)."""
-
-    token: str
-    image: str
-    """Absolute image path."""
-    image_hw: tuple[int, int]
-    """Stored image size."""
-    intrinsics: np.ndarray
-    """``(3, 3)`` float64 K of the stored image."""
-    world_from_cam: np.ndarray
-    """``(4, 4)`` float64."""
-
-
-def index_scenes(nusc, camera: str, scenes: Sequence[str]) -> dict[str, list[KeyframeRecord]]:
+def index_scenes(nusc, camera: str, scenes: Sequence[str]) -> dict[str, list[FrameRecord]]:
     """The camera keyframes of each scene, in time order."""
     from bevlab.data.labels.nuscenes import scene_samples, world_from_sensor
 
     by_name = {s["name"]: s for s in nusc.scene}
-    out: dict[str, list[KeyframeRecord]] = {}
+    out: dict[str, list[FrameRecord]] = {}
     for name in scenes:
         records = []
         for sample in scene_samples(nusc, by_name[name]):
@@ -97,7 +78,7 @@ def index_scenes(nusc, camera: str, scenes: Sequence[str]) -> dict[str, list[Key
             sd = nusc.get("sample_data", sample["data"][camera])
             calib = nusc.get("calibrated_sensor", sd["calibrated_sensor_token"])
             records.append(
-                KeyframeRecord(
+                FrameRecord(
                     token=sd["token"],
                     image=str((Path(nusc.dataroot) / sd["filename"]).absolute()),
                     image_hw=(int(sd["height"]), int(sd["width"])),
@@ -109,108 +90,12 @@ def index_scenes(nusc, camera: str, scenes: Sequence[str]) -> dict[str, list[Key
     return out
 
 
-# ----------------------------------------------------------------------------------------------- images
-def load_image(path: str, stored_hw: tuple[int, int], size_hw: tuple[int, int]) -> np.ndarray:
-    """RGB uint8 ``(H, W, 3)`` resized (not cropped) to ``size_hw``; JPEG decoding at 1/2, 1/4 or 1/8 scale
-    when that still exceeds the target (faster, and pixel edges still map to pixel edges)."""
-    sh, sw = stored_hw
-    flag = cv2.IMREAD_COLOR
-    for factor, reduced in (
-        (8, cv2.IMREAD_REDUCED_COLOR_8),
-        (4, cv2.IMREAD_REDUCED_COLOR_4),
-        (2, cv2.IMREAD_REDUCED_COLOR_2),
-    ):
-        if (
-            sh % factor == 0
-            and sw % factor == 0
-            and sh // factor >= size_hw[0]
-            and sw // factor >= size_hw[1]
-        ):
-            flag = reduced
-            break
-    bgr = cv2.imread(path, flag)
-    if bgr is None:
-        raise ValueError(f"image {path} is missing or unreadable")
-    if bgr.shape[:2] != tuple(size_hw):
-        bgr = cv2.resize(bgr, (size_hw[1], size_hw[0]), interpolation=cv2.INTER_AREA)
-    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
-
-
-# ---------------------------------------------------------------------------------------------- the dataset
-class NuScenesClips(Dataset):
-    """Clips of one split: item ``i`` is the clip whose reference is the ``i``-th keyframe (scene order)."""
-
-    def __init__(
-        self,
-        scenes: dict[str, list[KeyframeRecord]],
-        sampler: ClipSampler,
-        reader: LabelReader,
-        image_size: tuple[int, int],
-        image_label_stride: int,
-        augment: torch.nn.Module | None = None,
-    ):
-        self.scenes = scenes
-        self.names = list(scenes)
-        self.items = [(s, p) for s, name in enumerate(self.names) for p in range(len(scenes[name]))]
-        self.sampler, self.reader = sampler, reader
-        self.image_size = tuple(image_size)
-        self.label_hw = (
-            -(-self.image_size[0] // image_label_stride),
-            -(-self.image_size[1] // image_label_stride),
-        )
-        self.augment = augment
-
-    def __len__(self) -> int:
-        return len(self.items)
-
-    def __getitem__(self, index: int) -> dict:
-        s, ref = self.items[index]
-        name = self.names[s]
-        frames = self.scenes[name]
-        positions = self.sampler.positions(ref, len(frames))
-        records = [frames[p] for p in positions]
-        h, w = self.image_size
-        images = torch.from_numpy(np.stack([load_image(r.image, r.image_hw, (h, w)) for r in records]))
-        images = images.permute(0, 3, 1, 2).float().div_(255.0)  # t 3 h w
-        if self.augment is not None:
-            images = self.augment(images).clamp_(0.0, 1.0)
-        intrinsics = torch.stack(
-            [scale_intrinsics(torch.from_numpy(r.intrinsics), r.image_hw, (h, w)) for r in records]
-        )  # t 3 3
-        world_from_cam = torch.from_numpy(np.stack([r.world_from_cam for r in records]))  # t 4 4
-        labels = [self.reader.read(r.token, r.intrinsics, r.image_hw[1]) for r in records]
-        ref_labels = labels[self.sampler.ref_index]
-        image_labels, image_mask = self._image_labels(labels, intrinsics, world_from_cam)
-        return {
-            "images": images,
-            "intrinsics": intrinsics,
-            "world_from_cam": world_from_cam,
-            "ref_index": torch.tensor(self.sampler.ref_index, dtype=torch.int64),
-            "labels": torch.from_numpy(ref_labels["labels"]),
-            "fov": torch.from_numpy(ref_labels["fov"]),
-            "visible": torch.from_numpy(ref_labels["visible"]),
-            "valid": torch.from_numpy(ref_labels["valid"]),
-            "image_labels": image_labels,
-            "image_mask": image_mask,
-            "token": records[self.sampler.ref_index].token,
-            "scene": name,
-        }
-
-    def _image_labels(self, labels: list[dict], intrinsics: torch.Tensor, world_from_cam: torch.Tensor):
-        """Every frame's own BEV labels (and validity) warped into its image plane (nearest)."""
-        bev = torch.from_numpy(
-            np.stack([np.concatenate([lab["labels"], lab["valid"][None]]) for lab in labels])
-        )
-        homographies = img_from_bev(intrinsics, invert_rigid(world_from_cam), world_from_cam)  # t 3 3
-        warped, hit = warp_bev_to_image(
-            bev.float(), homographies, self.reader.grid, self.image_size, self.label_hw, mode="nearest"
-        )
-        warped = warped > 0.5
-        return warped[:, :-1], hit & warped[:, -1:]
+NuScenesClips = ClipDataset
+"""The clip dataset of nuScenes (the dataset-neutral :class:`~bevlab.data.clip_dataset.ClipDataset`)."""
 
 
 # ------------------------------------------------------------------------------------------ the data module
-class NuScenesDataModule(BEVDataModule):
+class NuScenesDataModule(ClipDataModule):
     """Clips of nuScenes (or of the synthetic world written in nuScenes format) for training and evaluation.
 
     Args:
@@ -268,29 +153,29 @@ class NuScenesDataModule(BEVDataModule):
         jitter: tuple[float, float, float, float] = (0.3, 0.3, 0.3, 0.05),
         label_format: LabelFormat = "auto",
     ) -> None:
-        super().__init__()
+        super().__init__(
+            image_size=image_size,
+            train_num_frames=train_num_frames,
+            train_ref_index=train_ref_index,
+            train_gap=train_gap,
+            eval_num_frames=eval_num_frames,
+            eval_ref_index=eval_ref_index,
+            eval_gap=eval_gap,
+            image_label_stride=image_label_stride,
+            batch_size=batch_size,
+            num_workers=num_workers,
+            pin_memory=pin_memory,
+            augment=augment,
+            jitter=jitter,
+        )
         self.save_hyperparameters()
         if split not in ("auto", "pon", "official", "synthetic"):
             raise ValueError(f"split must be auto, pon, official or synthetic, got {split!r}")
         if label_format not in ("auto", "bevlab", "pon"):
             raise ValueError(f"label_format must be auto, bevlab or pon, got {label_format!r}")
-        if len(tuple(image_size)) != 2 or min(image_size) < 8:
-            raise ValueError(f"image_size must be (H, W) with both >= 8, got {image_size!r}")
-        for name, value in (("image_label_stride", image_label_stride), ("batch_size", batch_size)):
-            if not isinstance(value, int) or value < 1:
-                raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
-        if not isinstance(num_workers, int) or num_workers < 0:
-            raise ValueError(f"num_workers must be an integer >= 0, got {num_workers!r}")
-        if len(tuple(jitter)) != 4 or min(jitter) < 0:
-            raise ValueError(
-                f"jitter must be 4 non-negative strengths (brightness, contrast, saturation, hue), "
-                f"got {jitter!r}"
-            )
         for name, scenes in (("train_scenes", train_scenes), ("val_scenes", val_scenes)):
             if scenes is not None and not scenes:
                 raise ValueError(f"{name}: give at least one scene name (or leave it unset)")
-        self.train_clips = ClipSampler(train_num_frames, train_ref_index, tuple(train_gap), name="train")
-        self.eval_clips = ClipSampler(eval_num_frames, eval_ref_index, tuple(eval_gap), name="eval")
         self.static_classes, self.object_classes, self.predict_occlusion = resolve_classes(classes)
         if label_format == "pon":
             LabelReader(
@@ -300,12 +185,7 @@ class NuScenesDataModule(BEVDataModule):
         self.dataroot, self.version, self.camera = Path(dataroot), version, camera
         self.labels_dir = Path(labels) if labels else default_labels(dataroot, version)
         self.split, self.train_scenes, self.val_scenes = split, train_scenes, val_scenes
-        self.image_size = (int(image_size[0]), int(image_size[1]))
-        self.image_label_stride = image_label_stride
-        self.batch_size, self.num_workers, self.pin_memory = batch_size, num_workers, pin_memory
-        self.augment, self.jitter, self.label_format = augment, tuple(jitter), label_format
-        self._datasets: dict[str, NuScenesClips] = {}
-        self._frequencies: dict[str, float] | None = None
+        self.label_format = label_format
 
     # ------------------------------------------------------------------------------------------ data on disk
     @property
@@ -428,18 +308,15 @@ class NuScenesDataModule(BEVDataModule):
                 f"{reader.path(missing[0])}): run 'bevlab prepare nuscenes --dataroot {self.dataroot} "
                 f"--version {self.version} --out {self.labels_dir} --cameras {self.camera}'"
             )
-        augment = None
-        if self.augment:
-            from kornia.augmentation import ColorJitter
-
-            b, c, s, hue = self.jitter
-            augment = ColorJitter(b, c, s, hue, p=1.0, same_on_batch=True)
         common = dict(reader=reader, image_size=self.image_size, image_label_stride=self.image_label_stride)
         self._datasets = {
-            "train": NuScenesClips(
-                {n: index[n] for n in scenes["train"]}, self.train_clips, augment=augment, **common
+            "train": ClipDataset(
+                {n: index[n] for n in scenes["train"]},
+                self.train_clips,
+                augment=self.color_jitter(),
+                **common,
             ),
-            "val": NuScenesClips({n: index[n] for n in scenes["val"]}, self.eval_clips, **common),
+            "val": ClipDataset({n: index[n] for n in scenes["val"]}, self.eval_clips, **common),
         }
         log.info(
             "nuScenes clips: %d train, %d val (%s, %s, labels %s)",
@@ -450,33 +327,6 @@ class NuScenesDataModule(BEVDataModule):
             reader.fmt,
         )
 
-    def dataset(self, stage: Literal["train", "val"]) -> NuScenesClips:
-        self.setup()
-        return self._datasets[stage]
-
-    def _loader(self, stage: str, shuffle: bool) -> DataLoader:
-        return DataLoader(
-            self.dataset(stage),
-            batch_size=self.batch_size,
-            shuffle=shuffle,
-            num_workers=self.num_workers,
-            pin_memory=self.pin_memory,
-            persistent_workers=self.num_workers > 0,
-        )
-
-    def train_dataloader(self) -> DataLoader:
-        return self._loader("train", shuffle=True)
-
-    def val_dataloader(self) -> DataLoader:
-        return self._loader("val", shuffle=False)
-
-    def test_dataloader(self) -> DataLoader:
-        """nuScenes has no public test labels: the test stage evaluates the val split."""
-        return self._loader("val", shuffle=False)
-
-    def predict_dataloader(self) -> DataLoader:
-        return self._loader("val", shuffle=False)
-
     # ---------------------------------------------------------------------------------------- statistics
     def class_frequencies(self) -> dict[str, float]:
         """Positive fraction of each of ``class_names`` on the training split (for focal-loss alpha).
@@ -486,34 +336,12 @@ class NuScenesDataModule(BEVDataModule):
         """
         if self._frequencies is None:
             self.prepare_data()
-            fmt = self._label_format()
-            train = self.split_scenes()["train"]
-            if fmt == "bevlab":
-                stats = read_stats(self.labels_dir)
-                total = total_stats(stats, train, self.camera)
-                if total.samples == 0:
-                    raise ValueError(
-                        f"labels {self.labels_dir}/stats.json has no statistics of the training "
-                        f"scenes for {self.camera}"
-                    )
-                freqs = total.frequencies()
+            if self._label_format() == "bevlab":
+                train = self.split_scenes()["train"]
+                self._frequencies = self.stats_frequencies(self.labels_dir, train, self.camera)
             else:
-                freqs = self._scan_frequencies("train")
-            self._frequencies = {name: float(freqs[name]) for name in self.class_names}
+                self._frequencies = self.scan_frequencies("train")
         return dict(self._frequencies)
-
-    def _scan_frequencies(self, stage: str) -> dict[str, float]:
-        from rich.progress import track
-
-        ds = self.dataset(stage)
-        positive = np.zeros(len(self.class_names))
-        cells = 0
-        for recs in track(list(ds.scenes.values()), description="class frequencies"):
-            for r in recs:
-                lab = ds.reader.read(r.token, r.intrinsics, r.image_hw[1])
-                positive += (lab["labels"] & lab["visible"]).sum(axis=(1, 2))
-                cells += int(lab["visible"].sum())
-        return dict(zip(self.class_names, positive / max(cells, 1), strict=True))
 
 
 __all__ = [

@@ -29,7 +29,9 @@ PON_NUSCENES_CLASSES: tuple[str, ...] = (
 )
 PON_IGNORE_BIT = 14
 
-STATIC_CLASSES: tuple[str, ...] = ("drivable_area", "ped_crossing", "walkway", "carpark", "road_segment", "lane")
+STATIC_CLASSES: tuple[str, ...] = (
+    "drivable_area", "ped_crossing", "walkway", "carpark", "road_segment", "lane",
+)
 """The static-only setting's six classes (paper Tab. 1 and the main ablation)."""
 PON_STATIC_CLASSES: tuple[str, ...] = PON_NUSCENES_CLASSES[:4]
 """The four static classes shared with PON (the 4-Mean)."""
@@ -89,10 +91,10 @@ ARGOVERSE2_CATEGORY_CLASSES: dict[str, str] = {
 
 PON mapped Argoverse 1 (VEHICLE and EMERGENCY_VEHICLE -> vehicle, BICYCLIST -> bicycle, MOTORCYCLIST and MOPED
 -> motorcycle; ON_ROAD_OBSTACLE, OTHER_MOVER, STROLLER, ANIMAL -> ignore). Argoverse 2 splits AV1's classes
-further; each AV2 category goes to the AV1 class it was part of. Every category not listed (ANIMAL, BOLLARD,
-CONSTRUCTION_BARREL, CONSTRUCTION_CONE, DOG, MESSAGE_BOARD_TRAILER, MOBILE_PEDESTRIAN_CROSSING_SIGN,
-RAILED_VEHICLE, SIGN, STOP_SIGN, STROLLER, TRAFFIC_LIGHT_TRAILER, WHEELCHAIR, WHEELED_DEVICE, WHEELED_RIDER, and
-any future one) is unmapped: the ignore bit. See docs/labels.md."""
+further; each AV2 category goes to the AV1 class it was part of. Every category not listed (ANIMAL,
+BOLLARD, CONSTRUCTION_BARREL, CONSTRUCTION_CONE, DOG, MESSAGE_BOARD_TRAILER, MOBILE_PEDESTRIAN_CROSSING_SIGN,
+RAILED_VEHICLE, SIGN, STOP_SIGN, STROLLER, TRAFFIC_LIGHT_TRAILER, WHEELCHAIR, WHEELED_DEVICE, WHEELED_RIDER,
+and any future one) is unmapped: the ignore bit. See docs/labels.md."""
 
 
 def argoverse2_class(category: str) -> str | None:

@@ -59,7 +59,8 @@ class MapPolygons:
         return out
 
 
-def _areal(geom) -> list[shapely.Polygon]:
+def areal_parts(geom) -> list[shapely.Polygon]:
+    """The polygons of a geometry's area (invalid ones repaired with ``shapely.make_valid``; z kept)."""
     if geom.is_empty:
         return []
     if not geom.is_valid:
@@ -67,7 +68,7 @@ def _areal(geom) -> list[shapely.Polygon]:
     if isinstance(geom, shapely.Polygon):
         return [geom]
     if hasattr(geom, "geoms"):
-        return [p for g in geom.geoms for p in _areal(g)]
+        return [p for g in geom.geoms for p in areal_parts(g)]
     return []
 
 
@@ -93,7 +94,7 @@ def load_map_polygons(dataroot: str | Path, location: str) -> MapPolygons:
             for r in records
             for t in (r["polygon_tokens"] if "polygon_tokens" in r else [r["polygon_token"]])
         ]
-        polys = [p for t in tokens for p in _areal(nusc_map.extract_polygon(t))]
+        polys = [p for t in tokens for p in areal_parts(nusc_map.extract_polygon(t))]
         polygons[name] = polys
         if layer in nusc_map.missing_layers:
             log.warning("map %s has no layer %r: %s labels are all 0", path, layer, name)

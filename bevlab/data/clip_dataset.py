@@ -1,0 +1,165 @@
+"""Clips of camera frames with their labels: the dataset-neutral ``Dataset`` behind every BEV data module.
+
+A data module indexes its frames as :class:`FrameRecord` lists per scene (nuScenes scene, Argoverse 2
+log); :class:`ClipDataset` turns them into clips that follow :mod:`bevlab.data.batch`: ``N`` frames around a
+reference frame (:mod:`bevlab.data.clips`), every frame's resized image, scaled K and camera pose in the
+clip's ground frame, the reference's BEV labels and masks, and every frame's own labels warped into its
+image.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+import torch
+from torch.utils.data import Dataset
+
+from bevlab.data.clips import ClipSampler
+from bevlab.data.labels.reader import LabelReader
+from bevlab.geometry import img_from_bev, invert_rigid, scale_intrinsics, warp_bev_to_image
+
+
+@dataclass(frozen=True)
+class FrameRecord:
+    """What a clip needs of one camera frame (small and picklable; no dataset API object)."""
+
+    token: str
+    """The label file's name (nuScenes: sample_data token; Argoverse 2: ``log_id/camera/timestamp``)."""
+    image: str
+    """Absolute image path."""
+    image_hw: tuple[int, int]
+    """Stored image size."""
+    intrinsics: np.ndarray
+    """``(3, 3)`` float64 K of the stored image."""
+    world_from_cam: np.ndarray
+    """``(4, 4)`` float64 camera pose in the dataset's fixed frame (nuScenes: global; Argoverse 2: city)."""
+    world_from_ground: np.ndarray | None = None
+    """``(4, 4)`` float64 the frame's own ground frame (its plane z = 0 is the road under the frame; the
+    frame its labels were made in) in the fixed frame; ``None`` when the fixed frame's z = 0 is the road
+    (nuScenes)."""
+
+    def ground_from_cam(self, ground_from_world: np.ndarray | None = None) -> np.ndarray:
+        """The camera pose in a ground frame (default: the frame's own)."""
+        if ground_from_world is None:
+            ground_from_world = self.ground_from_world
+        return self.world_from_cam if ground_from_world is None else ground_from_world @ self.world_from_cam
+
+    @property
+    def ground_from_world(self) -> np.ndarray | None:
+        return None if self.world_from_ground is None else np.linalg.inv(self.world_from_ground)
+
+
+KeyframeRecord = FrameRecord
+"""The name the nuScenes module used first."""
+
+
+def load_image(path: str, stored_hw: tuple[int, int], size_hw: tuple[int, int]) -> np.ndarray:
+    """RGB uint8 ``(H, W, 3)`` resized (not cropped) to ``size_hw``; JPEG decoding at 1/2, 1/4 or 1/8 scale
+    when that still exceeds the target (faster, and pixel edges still map to pixel edges)."""
+    sh, sw = stored_hw
+    flag = cv2.IMREAD_COLOR
+    for factor, reduced in (
+        (8, cv2.IMREAD_REDUCED_COLOR_8),
+        (4, cv2.IMREAD_REDUCED_COLOR_4),
+        (2, cv2.IMREAD_REDUCED_COLOR_2),
+    ):
+        if (
+            sh % factor == 0
+            and sw % factor == 0
+            and sh // factor >= size_hw[0]
+            and sw // factor >= size_hw[1]
+        ):
+            flag = reduced
+            break
+    bgr = cv2.imread(path, flag)
+    if bgr is None:
+        raise ValueError(f"image {path} is missing or unreadable")
+    if bgr.shape[:2] != tuple(size_hw):
+        bgr = cv2.resize(bgr, (size_hw[1], size_hw[0]), interpolation=cv2.INTER_AREA)
+    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+
+
+class ClipDataset(Dataset):
+    """Clips of one split: item ``i`` is the clip whose reference is the ``i``-th frame (scene order).
+
+    ``world_from_cam`` of a clip is in the reference frame's ground frame (SPEC §1); each frame's image labels
+    use its own ground frame, the one its label files were made in.
+    """
+
+    def __init__(
+        self,
+        scenes: dict[str, list[FrameRecord]],
+        sampler: ClipSampler,
+        reader: LabelReader,
+        image_size: tuple[int, int],
+        image_label_stride: int,
+        augment: torch.nn.Module | None = None,
+    ):
+        self.scenes = scenes
+        self.names = list(scenes)
+        self.items = [(s, p) for s, name in enumerate(self.names) for p in range(len(scenes[name]))]
+        self.sampler, self.reader = sampler, reader
+        self.image_size = tuple(image_size)
+        self.label_hw = (
+            -(-self.image_size[0] // image_label_stride),
+            -(-self.image_size[1] // image_label_stride),
+        )
+        self.augment = augment
+
+    def __len__(self) -> int:
+        return len(self.items)
+
+    def __getitem__(self, index: int) -> dict:
+        s, ref = self.items[index]
+        name = self.names[s]
+        frames = self.scenes[name]
+        positions = self.sampler.positions(ref, len(frames))
+        records = [frames[p] for p in positions]
+        h, w = self.image_size
+        images = torch.from_numpy(np.stack([load_image(r.image, r.image_hw, (h, w)) for r in records]))
+        images = images.permute(0, 3, 1, 2).float().div_(255.0)  # t 3 h w
+        if self.augment is not None:
+            images = self.augment(images).clamp_(0.0, 1.0)
+        intrinsics = torch.stack(
+            [scale_intrinsics(torch.from_numpy(r.intrinsics), r.image_hw, (h, w)) for r in records]
+        )  # t 3 3
+        reference = records[self.sampler.ref_index]
+        ground_from_world = reference.ground_from_world
+        world_from_cam = torch.from_numpy(
+            np.stack([r.ground_from_cam(ground_from_world) for r in records])
+        )  # t 4 4, in the reference's ground frame
+        own_from_cam = torch.from_numpy(np.stack([r.ground_from_cam() for r in records]))  # t 4 4
+        labels = [self.reader.read(r.token, r.intrinsics, r.image_hw[1]) for r in records]
+        ref_labels = labels[self.sampler.ref_index]
+        image_labels, image_mask = self._image_labels(labels, intrinsics, own_from_cam)
+        return {
+            "images": images,
+            "intrinsics": intrinsics,
+            "world_from_cam": world_from_cam,
+            "ref_index": torch.tensor(self.sampler.ref_index, dtype=torch.int64),
+            "labels": torch.from_numpy(ref_labels["labels"]),
+            "fov": torch.from_numpy(ref_labels["fov"]),
+            "visible": torch.from_numpy(ref_labels["visible"]),
+            "valid": torch.from_numpy(ref_labels["valid"]),
+            "image_labels": image_labels,
+            "image_mask": image_mask,
+            "token": reference.token,
+            "scene": name,
+        }
+
+    def _image_labels(self, labels: list[dict], intrinsics: torch.Tensor, own_from_cam: torch.Tensor):
+        """Every frame's own BEV labels (and validity) warped into its image plane (nearest)."""
+        bev = torch.from_numpy(
+            np.stack([np.concatenate([lab["labels"], lab["valid"][None]]) for lab in labels])
+        )
+        homographies = img_from_bev(intrinsics, invert_rigid(own_from_cam), own_from_cam)  # t 3 3
+        warped, hit = warp_bev_to_image(
+            bev.float(), homographies, self.reader.grid, self.image_size, self.label_hw, mode="nearest"
+        )
+        warped = warped > 0.5
+        return warped[:, :-1], hit & warped[:, -1:]
+
+
+__all__ = ["ClipDataset", "FrameRecord", "KeyframeRecord", "load_image"]

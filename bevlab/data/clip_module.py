@@ -1,0 +1,138 @@
+"""``ClipDataModule``: what every data module of clips over a ``bevlab prepare`` label folder shares.
+
+The clip options (frames, reference index, gaps for training and evaluation), image size, image-label stride,
+loader options, photometric augmentation, class frequencies from ``stats.json`` and the DataLoaders. A dataset
+subclass (nuScenes, Argoverse 2) sets the class layout and builds ``self._datasets`` in ``setup``.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+import torch
+from torch.utils.data import DataLoader
+
+from bevlab.data.base import BEVDataModule
+from bevlab.data.clip_dataset import ClipDataset
+from bevlab.data.clips import ClipSampler
+from bevlab.data.labels.manifest import read_stats, total_stats
+from bevlab.data.protocol import NUSCENES_LAYOUT, LabelLayout
+
+log = logging.getLogger("bevlab.data")
+
+
+class ClipDataModule(BEVDataModule):
+    """Shared options and loaders of the clip data modules (see :class:`~bevlab.data.NuScenesDataModule` for
+    the meaning of each option)."""
+
+    layout: LabelLayout = NUSCENES_LAYOUT
+
+    def __init__(
+        self,
+        *,
+        image_size: tuple[int, int],
+        train_num_frames: int,
+        train_ref_index: int,
+        train_gap: tuple[int, int],
+        eval_num_frames: int,
+        eval_ref_index: int,
+        eval_gap: tuple[int, int],
+        image_label_stride: int,
+        batch_size: int,
+        num_workers: int,
+        pin_memory: bool,
+        augment: bool,
+        jitter: tuple[float, float, float, float],
+    ) -> None:
+        super().__init__()
+        if len(tuple(image_size)) != 2 or min(image_size) < 8:
+            raise ValueError(f"image_size must be (H, W) with both >= 8, got {image_size!r}")
+        for name, value in (("image_label_stride", image_label_stride), ("batch_size", batch_size)):
+            if not isinstance(value, int) or value < 1:
+                raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+        if not isinstance(num_workers, int) or num_workers < 0:
+            raise ValueError(f"num_workers must be an integer >= 0, got {num_workers!r}")
+        if len(tuple(jitter)) != 4 or min(jitter) < 0:
+            raise ValueError(
+                f"jitter must be 4 non-negative strengths (brightness, contrast, saturation, hue), "
+                f"got {jitter!r}"
+            )
+        self.train_clips = ClipSampler(train_num_frames, train_ref_index, tuple(train_gap), name="train")
+        self.eval_clips = ClipSampler(eval_num_frames, eval_ref_index, tuple(eval_gap), name="eval")
+        self.image_size = (int(image_size[0]), int(image_size[1]))
+        self.image_label_stride = image_label_stride
+        self.batch_size, self.num_workers, self.pin_memory = batch_size, num_workers, pin_memory
+        self.augment, self.jitter = augment, tuple(jitter)
+        self._datasets: dict[str, ClipDataset] = {}
+        self._frequencies: dict[str, float] | None = None
+
+    def color_jitter(self) -> torch.nn.Module | None:
+        """The training clips' photometric jitter (kornia, the same for every frame of a clip), or None."""
+        if not self.augment:
+            return None
+        from kornia.augmentation import ColorJitter
+
+        b, c, s, hue = self.jitter
+        return ColorJitter(b, c, s, hue, p=1.0, same_on_batch=True)
+
+    # ------------------------------------------------------------------------------------------ loaders
+    def dataset(self, stage: Literal["train", "val"]) -> ClipDataset:
+        self.setup()
+        return self._datasets[stage]
+
+    def _loader(self, stage: str, shuffle: bool) -> DataLoader:
+        return DataLoader(
+            self.dataset(stage),
+            batch_size=self.batch_size,
+            shuffle=shuffle,
+            num_workers=self.num_workers,
+            pin_memory=self.pin_memory,
+            persistent_workers=self.num_workers > 0,
+        )
+
+    def train_dataloader(self) -> DataLoader:
+        return self._loader("train", shuffle=True)
+
+    def val_dataloader(self) -> DataLoader:
+        return self._loader("val", shuffle=False)
+
+    def test_dataloader(self) -> DataLoader:
+        """No public test labels (nuScenes, Argoverse 2): the test stage evaluates the val split."""
+        return self._loader("val", shuffle=False)
+
+    def predict_dataloader(self) -> DataLoader:
+        return self._loader("val", shuffle=False)
+
+    # --------------------------------------------------------------------------------------- statistics
+    def stats_frequencies(self, labels: Path, scenes: Iterable[str], camera: str) -> dict[str, float]:
+        """Positive fraction of each of ``class_names`` summed over ``scenes`` of a label folder's
+        ``stats.json`` (static classes on visible cells, objects on PON's non-ignored cells, occlusion on FOV
+        cells)."""
+        total = total_stats(read_stats(labels), scenes, camera)
+        if total.samples == 0:
+            raise ValueError(
+                f"labels {labels}/stats.json has no statistics of the training scenes for {camera}"
+            )
+        freqs = total.frequencies(self.layout)
+        return {name: float(freqs[name]) for name in self.class_names}
+
+    def scan_frequencies(self, stage: str) -> dict[str, float]:
+        """Positive fraction of each of ``class_names`` on the visible cells of a split, read file by file."""
+        from rich.progress import track
+
+        ds = self.dataset(stage)
+        positive = np.zeros(len(self.class_names))
+        cells = 0
+        for recs in track(list(ds.scenes.values()), description="class frequencies"):
+            for r in recs:
+                lab = ds.reader.read(r.token, r.intrinsics, r.image_hw[1])
+                positive += (lab["labels"] & lab["visible"]).sum(axis=(1, 2))
+                cells += int(lab["visible"].sum())
+        return dict(zip(self.class_names, (positive / max(cells, 1)).tolist(), strict=True))
+
+
+__all__ = ["ClipDataModule"]

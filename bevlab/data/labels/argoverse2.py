@@ -1,0 +1,460 @@
+"""Argoverse 2 label generation (``bevlab prepare argoverse2``): both label files for every camera frame.
+
+Reads one split of an Argoverse 2 Sensor Dataset (``<root>/<split>/<log_id>/``) with av2's own loaders
+(pose and calibration tables, ``PinholeCamera``, ``Sweep``, ``ArgoverseStaticMap``, the ground-height raster,
+``SynchronizationDB``). A *frame* is a LiDAR sweep (every ``every``-th of the log) together with the camera
+image av2's synchronisation pairs with it; sweeps without such an image are left out. Each frame's labels are
+on the BEV grid of SPEC §1 in that camera's frame, over the frame's *ground frame*: its ego frame at the
+image's timestamp, lowered onto the road (see :meth:`Av2Log.city_from_ground`). Written to
+``<out>/pon/<log_id>/<camera>/<image ts>.png`` and ``<out>/bevlab/...`` with
+:data:`~bevlab.data.protocol.ARGOVERSE2_LAYOUT`, atomically, parallel over logs, resumable, with a manifest
+and per-log class statistics (:mod:`bevlab.data.labels.folder`). See docs/labels.md.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from functools import cached_property
+from pathlib import Path
+
+import numpy as np
+import shapely
+
+from bevlab.data.labels.check import CheckFrame, render_checks
+from bevlab.data.labels.folder import (
+    PrepareReport,
+    SceneResult,
+    check_options,
+    finish_label_folder,
+    open_label_folder,
+    run_scenes,
+    write_or_keep,
+)
+from bevlab.data.labels.manifest import Manifest, SceneStats, file_formats
+from bevlab.data.labels.maps import MapPolygons, areal_parts
+from bevlab.data.labels.render import CameraKeyframe, CameraLabels, bev_patch_world, render_camera_labels
+from bevlab.data.protocol import ARGOVERSE2_LAYOUT, ARGOVERSE_MAP_LAYERS, argoverse2_class
+from bevlab.geometry import BEVGrid
+
+log = logging.getLogger("bevlab.prepare")
+
+SPLITS = ("train", "val", "test")
+CAMERAS: tuple[str, ...] = (
+    "ring_front_center",
+    "ring_front_left",
+    "ring_front_right",
+    "ring_side_left",
+    "ring_side_right",
+    "ring_rear_left",
+    "ring_rear_right",
+    "stereo_front_left",
+    "stereo_front_right",
+)
+DEFAULT_EVERY = 5
+"""Label every 5th LiDAR sweep: 2 Hz, nuScenes' keyframe rate, so clip gaps in frames mean the same time."""
+MAP_QUERY_MARGIN = 5.0
+"""Metres around the grid's ground patch searched for map polygons (the ground frame is tilted)."""
+
+
+@dataclass(frozen=True)
+class Av2Frame:
+    """One camera frame: a LiDAR sweep and the image synchronised with it."""
+
+    log_id: str
+    camera: str
+    lidar_ts: int
+    image_ts: int
+    image: Path
+
+    @property
+    def key(self) -> str:
+        """The label file's name: ``<log_id>/<camera>/<image timestamp ns>``."""
+        return f"{self.log_id}/{self.camera}/{self.image_ts}"
+
+
+def list_logs(split_dir: Path) -> list[str]:
+    """The log ids of a split folder (sub-folders holding ``city_SE3_egovehicle.feather``)."""
+    return sorted(p.name for p in split_dir.iterdir() if (p / "city_SE3_egovehicle.feather").is_file())
+
+
+def log_frames(split_dir: str | Path, log_id: str, camera: str, every: int = 1) -> list[Av2Frame]:
+    """Every ``every``-th LiDAR sweep of a log that av2's ``SynchronizationDB`` pairs with a ``camera`` image
+    (within half a camera period), in time order."""
+    from av2.utils.synchronization_database import SynchronizationDB
+
+    split_dir = Path(split_dir)
+    lidar_dir = split_dir / log_id / "sensors" / "lidar"
+    stamps = sorted(int(p.stem) for p in lidar_dir.glob("*.feather"))
+    if not stamps:
+        raise ValueError(f"log {log_id}: no LiDAR sweeps in {lidar_dir}")
+    sdb = SynchronizationDB(str(split_dir), collect_single_log_id=log_id)
+    frames = []
+    for ts in stamps[::every]:
+        cam_ts = sdb.get_closest_cam_channel_timestamp(ts, camera, log_id)
+        if cam_ts is not None:
+            image = split_dir / log_id / "sensors" / "cameras" / camera / f"{cam_ts}.jpg"
+            frames.append(Av2Frame(log_id, camera, ts, int(cam_ts), image))
+    return frames
+
+
+def _translation_z(h: float) -> np.ndarray:
+    t = np.eye(4)
+    t[2, 3] = h
+    return t
+
+
+class Av2Log:
+    """The geometry and annotations of one log (``<split_dir>/<log_id>``), read with av2's loaders once."""
+
+    def __init__(self, split_dir: str | Path, log_id: str, camera: str) -> None:
+        from av2.geometry.camera.pinhole_camera import PinholeCamera
+        from av2.utils.io import read_city_SE3_ego, read_feather
+
+        self.dir = Path(split_dir) / log_id
+        self.log_id, self.camera = log_id, camera
+        for name in (
+            "city_SE3_egovehicle.feather",
+            "calibration/intrinsics.feather",
+            "calibration/egovehicle_SE3_sensor.feather",
+        ):
+            if not (self.dir / name).is_file():
+                raise ValueError(f"log {log_id}: {self.dir / name} does not exist")
+        cams = read_feather(self.dir / "calibration" / "intrinsics.feather")["sensor_name"].tolist()
+        if camera not in cams:
+            raise ValueError(
+                f"--camera {camera}: not in {self.dir / 'calibration' / 'intrinsics.feather'} "
+                f"({', '.join(cams)})"
+            )
+        pinhole = PinholeCamera.from_feather(self.dir, camera)
+        self.intrinsics = np.asarray(pinhole.intrinsics.K, dtype=np.float64)
+        self.image_hw = (int(pinhole.height_px), int(pinhole.width_px))
+        self.ego_from_cam = np.asarray(pinhole.ego_SE3_cam.transform_matrix, dtype=np.float64)
+        self._poses = read_city_SE3_ego(self.dir)
+        self._ground_warned = False
+
+    # ------------------------------------------------------------------------------------------ geometry
+    def city_from_ego(self, timestamp_ns: int) -> np.ndarray:
+        """``(4, 4)`` ego pose at a sensor timestamp (exact, like av2's ``get_city_SE3_ego``)."""
+        pose = self._poses.get(int(timestamp_ns))
+        if pose is None:
+            raise ValueError(
+                f"log {self.log_id}: {self.dir / 'city_SE3_egovehicle.feather'} has no pose at timestamp "
+                f"{timestamp_ns}"
+            )
+        return np.asarray(pose.transform_matrix, dtype=np.float64)
+
+    @cached_property
+    def _ground(self):
+        from av2.map.map_api import GroundHeightLayer
+
+        try:
+            return GroundHeightLayer.from_file(self.dir / "map")
+        except (RuntimeError, FileNotFoundError, ValueError) as err:
+            raise ValueError(
+                f"log {self.log_id}: no ground-height raster in {self.dir / 'map'} ({err})"
+            ) from err
+
+    def ego_height(self, city_from_ego: np.ndarray) -> float:
+        """Height (m) of the ego origin (the rear axle, about 0.33 m on real logs) above the map's ground."""
+        ground = float(self._ground.get_ground_height_at_xy(city_from_ego[None, :3, 3])[0])
+        if not np.isfinite(ground):
+            if not self._ground_warned:
+                log.warning("log %s: ego outside the ground-height raster; ground = ego z = 0", self.log_id)
+                self._ground_warned = True
+            return 0.0
+        return float(city_from_ego[2, 3] - ground)
+
+    def city_from_ground(self, timestamp_ns: int) -> np.ndarray:
+        """``(4, 4)``: the ground frame of a frame -> city. It is the ego frame at ``timestamp_ns`` moved down
+        its z axis by :meth:`ego_height`, so that its plane z = 0 is the road under the ego (SPEC §1 asks for
+        the reference ego frame; av2's ego origin is the rear axle, above the road)."""
+        city_from_ego = self.city_from_ego(timestamp_ns)
+        return city_from_ego @ _translation_z(-self.ego_height(city_from_ego))
+
+    def city_from_cam(self, timestamp_ns: int) -> np.ndarray:
+        return self.city_from_ego(timestamp_ns) @ self.ego_from_cam
+
+    # --------------------------------------------------------------------------------------- labels inputs
+    @cached_property
+    def map_polygons(self) -> MapPolygons:
+        """Drivable areas, pedestrian crossings and lane segments of the log's vector map (city, with z)."""
+        from av2.map.map_api import ArgoverseStaticMap
+
+        map_dir = self.dir / "map"
+        try:
+            avm = ArgoverseStaticMap.from_map_dir(map_dir, build_raster=False)
+        except (RuntimeError, FileNotFoundError, KeyError) as err:
+            raise ValueError(f"log {self.log_id}: cannot read the vector map in {map_dir} ({err})") from err
+        vertices = {
+            "drivable_area": [d.xyz for d in avm.vector_drivable_areas.values()],
+            "ped_crossing": [c.polygon for c in avm.vector_pedestrian_crossings.values()],
+            "lane": [s.polygon_boundary for s in avm.vector_lane_segments.values()],
+        }
+        assert set(vertices) == set(ARGOVERSE_MAP_LAYERS)
+        polygons = {
+            name: [p for v in rings if len(v) >= 3 for p in areal_parts(shapely.Polygon(v))]
+            for name, rings in vertices.items()
+        }
+        for name, polys in polygons.items():
+            if not polys:
+                log.warning("log %s: the vector map has no %s: its labels are all 0", self.log_id, name)
+        return MapPolygons(self.log_id, polygons)
+
+    @cached_property
+    def _annotations(self) -> dict[int, tuple[np.ndarray, list[str | None]]]:
+        from av2.utils.io import read_feather
+
+        path = self.dir / "annotations.feather"
+        if not path.is_file():
+            raise ValueError(
+                f"log {self.log_id}: {path} does not exist (Argoverse 2's test split has no public cuboids, "
+                f"so it cannot be labelled)"
+            )
+        table = read_feather(path)
+        out = {}
+        for ts, rows in table.groupby("timestamp_ns"):
+            out[int(ts)] = (bottom_corners_ego(rows), [argoverse2_class(c) for c in rows["category"]])
+        return out
+
+    def cuboids(self, lidar_ts: int) -> tuple[np.ndarray, list[str | None]]:
+        """Bottom corners ``(n, 4, 3)`` (ego frame at ``lidar_ts``) and PON class (or ``None``) of each
+        cuboid annotated at a sweep."""
+        return self._annotations.get(int(lidar_ts), (np.zeros((0, 4, 3)), []))
+
+    def sweep(self, lidar_ts: int) -> np.ndarray:
+        """``(n, 3)`` the sweep's returns in the ego frame at ``lidar_ts`` (av2's ``Sweep``)."""
+        from av2.structures.sweep import Sweep
+
+        path = self.dir / "sensors" / "lidar" / f"{lidar_ts}.feather"
+        if not path.is_file():
+            raise ValueError(f"log {self.log_id}: LiDAR sweep {path} does not exist")
+        return Sweep.from_feather(path).xyz.astype(np.float64)
+
+    def camera_frame(self, frame: Av2Frame) -> CameraKeyframe:
+        """Everything the labels of ``frame`` depend on, in its ground frame."""
+        ground_from_city = np.linalg.inv(self.city_from_ground(frame.image_ts))
+        ground_from_lidar_ego = ground_from_city @ self.city_from_ego(frame.lidar_ts)
+        corners, classes = self.cuboids(frame.lidar_ts)
+        corners = corners @ ground_from_lidar_ego[:3, :3].T + ground_from_lidar_ego[:3, 3]
+        points = self.sweep(frame.lidar_ts)
+        return CameraKeyframe(
+            token=frame.key,
+            intrinsics=self.intrinsics,
+            world_from_cam=ground_from_city @ self.city_from_cam(frame.image_ts),
+            image_hw=self.image_hw,
+            box_footprints=corners[..., :2],
+            box_classes=classes,
+            lidar_world=points @ ground_from_lidar_ego[:3, :3].T + ground_from_lidar_ego[:3, 3],
+        )
+
+    def static_polygons(self, frame: Av2Frame, world_from_cam: np.ndarray, grid: BEVGrid) -> dict[str, list]:
+        """The map polygons near the frame's grid, in its ground frame (``x, y``; projected along its z)."""
+        city_from_ground = self.city_from_ground(frame.image_ts)
+        ground_from_city = np.linalg.inv(city_from_ground)
+        patch = bev_patch_world(world_from_cam, grid, margin=MAP_QUERY_MARGIN)
+        patch_city = shapely.transform(
+            patch, lambda p: p @ city_from_ground[:2, :2].T + city_from_ground[:2, 3]
+        )
+        return {
+            name: transform_polygons(polys, ground_from_city)
+            for name, polys in self.map_polygons.query(patch_city).items()
+            if polys
+        }
+
+    def render(self, frame: Av2Frame, grid: BEVGrid) -> CameraLabels:
+        keyframe = self.camera_frame(frame)
+        return render_camera_labels(
+            keyframe, self.static_polygons(frame, keyframe.world_from_cam, grid), grid, ARGOVERSE2_LAYOUT
+        )
+
+
+def transform_polygons(polygons: Sequence[shapely.Polygon], b_from_a: np.ndarray) -> list[shapely.Polygon]:
+    """3D polygons of frame ``a`` -> 2D polygons in frame ``b`` (``x, y`` after the 4x4 ``b_from_a``)."""
+    lin, off = b_from_a[:3, :3], b_from_a[:3, 3]
+    moved = shapely.transform(np.asarray(polygons, dtype=object), lambda p: p @ lin.T + off, include_z=True)
+    return list(shapely.force_2d(moved))
+
+
+def bottom_corners_ego(rows) -> np.ndarray:
+    """``(n, 4, 3)`` bottom corners of av2 cuboid rows (``qw..qz``, ``tx_m..tz_m``, ``length_m`` along the
+    object's x, ``width_m`` along y, ``height_m``), in the frame the rows are given in, in ring order."""
+    from bevlab.geometry import quaternion_to_matrix
+
+    rot = quaternion_to_matrix(np.array(rows[["qw", "qx", "qy", "qz"]], dtype=np.float64)).numpy()  # n 3 3
+    centre = rows[["tx_m", "ty_m", "tz_m"]].to_numpy(np.float64)
+    half = rows[["length_m", "width_m", "height_m"]].to_numpy(np.float64) / 2
+    signs = np.array([[1, 1, -1], [1, -1, -1], [-1, -1, -1], [-1, 1, -1]], dtype=np.float64)
+    local = signs[None] * half[:, None]  # n 4 3
+    return np.einsum("nij,nkj->nki", rot, local) + centre[:, None]
+
+
+# ------------------------------------------------------------------------------------------ the work
+@dataclass
+class _Job:
+    split_dir: str
+    out: str
+    camera: str
+    grid: BEVGrid
+    overwrite: bool
+    every: int
+
+
+def process_log(log_id: str, job: _Job) -> SceneResult:
+    """Write (or keep) the labels of every frame of one log; return its statistics."""
+    frames = log_frames(job.split_dir, log_id, job.camera, job.every)
+    result = SceneResult(log_id, {job.camera: SceneStats()})
+    result.skipped = len(_sweeps(job.split_dir, log_id)[:: job.every]) - len(frames)
+    log_data = Av2Log(job.split_dir, log_id, job.camera)
+    for frame in frames:
+        write_or_keep(
+            job.out,
+            frame.key,
+            job.grid,
+            job.overwrite,
+            lambda frame=frame: log_data.render(frame, job.grid),
+            result,
+            job.camera,
+            ARGOVERSE2_LAYOUT,
+        )
+    return result
+
+
+def _sweeps(split_dir: str | Path, log_id: str) -> list[Path]:
+    return sorted((Path(split_dir) / log_id / "sensors" / "lidar").glob("*.feather"))
+
+
+# ------------------------------------------------------------------------------------------- the command
+def _select_logs(split_dir: Path, logs: Sequence[str] | None) -> list[str]:
+    names = list_logs(split_dir)
+    if not names:
+        raise ValueError(
+            f"--root: {split_dir} holds no Argoverse 2 log (no <log_id>/city_SE3_egovehicle.feather)"
+        )
+    if not logs:
+        return names
+    unknown = sorted(set(logs) - set(names))
+    if unknown:
+        raise ValueError(
+            f"--logs: {', '.join(unknown)} not in {split_dir} "
+            f"({len(names)} logs, e.g. {', '.join(names[:3])})"
+        )
+    return sorted(set(logs))
+
+
+def prepare_argoverse2(
+    root: str | Path,
+    split: str,
+    out: str | Path,
+    camera: str = "ring_front_center",
+    workers: int = 1,
+    logs: Sequence[str] | None = None,
+    every: int = DEFAULT_EVERY,
+    overwrite: bool = False,
+    check: int = 0,
+    grid: BEVGrid = BEVGrid(),
+    progress: bool = True,
+) -> PrepareReport:
+    """Label ``logs`` (default: all) of ``<root>/<split>`` into ``out``; see the module doc."""
+    from bevlab import __version__
+
+    start = time.perf_counter()
+    root, out = Path(root), Path(out)
+    if not root.is_dir():
+        raise ValueError(f"--root {root} is not a folder")
+    if split not in SPLITS:
+        raise ValueError(f"--split must be one of {', '.join(SPLITS)}, got {split!r}")
+    split_dir = root / split
+    if not split_dir.is_dir():
+        found = [s for s in SPLITS if (root / s).is_dir()]
+        raise ValueError(f"--root {root} has no {split}/ folder (found: {', '.join(found) or 'none'})")
+    check_options(workers, check)
+    if camera not in CAMERAS:
+        raise ValueError(f"--camera: unknown {camera!r}; Argoverse 2 cameras are {', '.join(CAMERAS)}")
+    if not isinstance(every, int) or every < 1:
+        raise ValueError(f"--every must be an integer >= 1, got {every!r}")
+    names = _select_logs(split_dir, logs)
+    manifest = Manifest(
+        "argoverse2",
+        split,
+        grid,
+        formats=file_formats(ARGOVERSE2_LAYOUT),
+        cameras=[camera],
+        bevlab_version=__version__,
+        options={"every": every},
+    )
+    manifest = open_label_folder(out, manifest)
+    manifest.complete = False
+    manifest.write(out)
+
+    job = _Job(str(split_dir.resolve()), str(out), camera, grid, overwrite, every)
+    results = run_scenes(process_log, names, job, workers, progress, f"argoverse2 {split}", unit="logs")
+    finish_label_folder(out, manifest, names, results)
+    tokens = [t for r in results for t in r.tokens]
+    report = PrepareReport(
+        out,
+        len(names),
+        len(tokens),
+        sum(r.written for r in results),
+        sum(r.kept for r in results),
+        time.perf_counter() - start,
+        tokens,
+        skipped=sum(r.skipped for r in results),
+    )
+    if report.skipped:
+        log.warning(
+            "%d of %d LiDAR sweeps (every %d) have no synchronised %s image: left out",
+            report.skipped,
+            report.skipped + report.samples,
+            every,
+            camera,
+        )
+    if not tokens:
+        raise ValueError(
+            f"no frame labelled: none of the LiDAR sweeps of {len(names)} logs in {split_dir} has a "
+            f"synchronised {camera} image (sensors/cameras/{camera}/<timestamp>.jpg)"
+        )
+    if check:
+        report.check_files = render_checks(
+            check_frames(split_dir, tokens), out, check, grid, ARGOVERSE2_LAYOUT
+        )
+    return report
+
+
+def check_frames(split_dir: str | Path, keys: Sequence[str]) -> list[CheckFrame]:
+    """The :class:`CheckFrame` of label ``keys`` (``log_id/camera/image_ts``) for ``--check``."""
+    logs: dict[tuple[str, str], Av2Log] = {}
+    frames = []
+    for key in keys:
+        log_id, camera, ts = key.split("/")
+        if (log_id, camera) not in logs:
+            logs[log_id, camera] = Av2Log(split_dir, log_id, camera)
+        data = logs[log_id, camera]
+        ground_from_city = np.linalg.inv(data.city_from_ground(int(ts)))
+        frames.append(
+            CheckFrame(
+                key,
+                Path(split_dir) / log_id / "sensors" / "cameras" / camera / f"{ts}.jpg",
+                data.intrinsics,
+                ground_from_city @ data.city_from_cam(int(ts)),
+                f"{log_id}  {camera}  {ts}",
+            )
+        )
+    return frames
+
+
+__all__ = [
+    "CAMERAS",
+    "DEFAULT_EVERY",
+    "SPLITS",
+    "Av2Frame",
+    "Av2Log",
+    "bottom_corners_ego",
+    "check_frames",
+    "list_logs",
+    "log_frames",
+    "prepare_argoverse2",
+    "process_log",
+]
