@@ -31,6 +31,7 @@ BUILTIN_MODULES: tuple[str, ...] = (
     "bevlab.models",
     "bevlab.data",
     "bevlab.data.nuscenes",
+    "bevlab.data.argoverse2",
     "bevlab.tasks",
 )
 """Modules that define bevlab's own components; imported so that their classes resolve by short name."""

@@ -1,7 +1,7 @@
 """Datasets, label protocol and data modules.
 
-``BEVDataModule`` and ``NuScenesDataModule`` are imported on first access, so that label generation
-(``bevlab prepare``) does not pay for importing Lightning.
+``BEVDataModule``, ``NuScenesDataModule`` and ``Argoverse2DataModule`` are imported on first access, so that
+label generation (``bevlab prepare``) does not pay for importing Lightning.
 """
 
 from __future__ import annotations
@@ -9,9 +9,13 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
-_LAZY = {"BEVDataModule": "bevlab.data.base", "NuScenesDataModule": "bevlab.data.nuscenes"}
+_LAZY = {
+    "Argoverse2DataModule": "bevlab.data.argoverse2",
+    "BEVDataModule": "bevlab.data.base",
+    "NuScenesDataModule": "bevlab.data.nuscenes",
+}
 
-__all__ = ["BEVDataModule", "NuScenesDataModule"]
+__all__ = ["Argoverse2DataModule", "BEVDataModule", "NuScenesDataModule"]
 
 
 def __getattr__(name: str) -> Any:

@@ -8,7 +8,8 @@ subclass (nuScenes, Argoverse 2) sets the class layout and builds ``self._datase
 from __future__ import annotations
 
 import logging
-from collections.abc import Iterable
+from abc import ABCMeta, abstractmethod
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Literal
 
@@ -19,13 +20,67 @@ from torch.utils.data import DataLoader
 from bevlab.data.base import BEVDataModule
 from bevlab.data.clip_dataset import ClipDataset
 from bevlab.data.clips import ClipSampler
-from bevlab.data.labels.manifest import read_stats, total_stats
-from bevlab.data.protocol import NUSCENES_LAYOUT, LabelLayout
+from bevlab.data.labels.manifest import MANIFEST, Manifest, read_manifest, read_stats, total_stats
+from bevlab.data.protocol import NUSCENES_LAYOUT, OCCLUSION, LabelLayout
+from bevlab.geometry import BEVGrid
 
 log = logging.getLogger("bevlab.data")
+CLASS_SETTINGS = ("static", "static_object")
 
 
-class ClipDataModule(BEVDataModule):
+def resolve_classes(
+    classes: str | Sequence[str], layout: LabelLayout = NUSCENES_LAYOUT
+) -> tuple[tuple[str, ...], tuple[str, ...], bool]:
+    """``(static_classes, object_classes, predict_occlusion)`` of a class setting or an explicit list.
+
+    ``static``: the dataset's static classes + occlusion; ``static_object``: PON's classes (its static classes
+    and the objects), no occlusion; a list: the named classes, reordered static / objects / occlusion.
+    """
+    if isinstance(classes, str):
+        if classes == "static":
+            return layout.static_classes, (), True
+        if classes == "static_object":
+            return layout.pon_static_classes, layout.object_classes, False
+        raise ValueError(f"classes must be one of {CLASS_SETTINGS} or a list of class names, got {classes!r}")
+    names = list(classes)
+    known = (*layout.static_classes, *layout.object_classes, OCCLUSION)
+    unknown = [c for c in names if c not in known]
+    if unknown or not names or len(set(names)) != len(names):
+        raise ValueError(f"classes: {unknown or names} invalid (each once, from {', '.join(known)})")
+    return (
+        tuple(c for c in names if c in layout.static_classes),
+        tuple(c for c in names if c in layout.object_classes),
+        OCCLUSION in names,
+    )
+
+
+def check_label_manifest(
+    folder: Path, dataset: str, version: str, grid: BEVGrid, camera: str, command: str
+) -> Manifest:
+    """The manifest of a ``bevlab prepare`` folder, checked against what a data module reads from it; errors
+    name the folder and end with the ``command`` that makes fitting labels."""
+    manifest = read_manifest(folder)
+    if manifest is None:
+        raise ValueError(f"labels {folder} has no {MANIFEST}: run '{command}'")
+    if manifest.dataset != dataset:
+        raise ValueError(f"labels {folder} were made for {manifest.dataset}, not {dataset}: run '{command}'")
+    if manifest.dataset_version != version:
+        raise ValueError(
+            f"labels {folder} were made for {manifest.dataset_version}, not version {version}: "
+            f"run '{command}'"
+        )
+    if manifest.grid != grid:
+        raise ValueError(f"labels {folder} use grid {manifest.grid}, not {grid}")
+    if camera not in manifest.cameras:
+        raise ValueError(f"labels {folder} hold cameras {manifest.cameras}, not {camera}: run '{command}'")
+    if not manifest.complete:
+        log.warning(
+            "labels %s: the last 'bevlab prepare' run did not finish; missing files are errors", folder
+        )
+    return manifest
+
+
+class ClipDataModule(BEVDataModule, metaclass=ABCMeta):
     """Shared options and loaders of the clip data modules (see :class:`~bevlab.data.NuScenesDataModule` for
     the meaning of each option)."""
 
@@ -69,6 +124,14 @@ class ClipDataModule(BEVDataModule):
         self.augment, self.jitter = augment, tuple(jitter)
         self._datasets: dict[str, ClipDataset] = {}
         self._frequencies: dict[str, float] | None = None
+
+    @abstractmethod
+    def setup(self, stage: str | None = None) -> None:
+        """Index the frames and fill ``self._datasets`` (``train``, ``val``: :class:`ClipDataset`)."""
+
+    @abstractmethod
+    def class_frequencies(self) -> dict[str, float]:
+        """Positive fraction of each of ``class_names`` on the training split (for focal-loss alpha)."""
 
     def color_jitter(self) -> torch.nn.Module | None:
         """The training clips' photometric jitter (kornia, the same for every frame of a clip), or None."""
@@ -135,4 +198,4 @@ class ClipDataModule(BEVDataModule):
         return dict(zip(self.class_names, (positive / max(cells, 1)).tolist(), strict=True))
 
 
-__all__ = ["ClipDataModule"]
+__all__ = ["CLASS_SETTINGS", "ClipDataModule", "check_label_manifest", "resolve_classes"]

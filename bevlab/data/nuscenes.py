@@ -17,15 +17,9 @@ from typing import Literal
 import numpy as np
 
 from bevlab.data.clip_dataset import ClipDataset, FrameRecord, KeyframeRecord, load_image
-from bevlab.data.clip_module import ClipDataModule
-from bevlab.data.labels.manifest import MANIFEST, read_manifest
+from bevlab.data.clip_module import ClipDataModule, check_label_manifest, resolve_classes
+from bevlab.data.labels.manifest import MANIFEST
 from bevlab.data.labels.reader import LabelReader, detect_label_format
-from bevlab.data.protocol import (
-    OBJECT_CLASSES,
-    OCCLUSION,
-    PON_STATIC_CLASSES,
-    STATIC_CLASSES,
-)
 from bevlab.geometry import BEVGrid
 
 log = logging.getLogger("bevlab.data")
@@ -33,7 +27,6 @@ log = logging.getLogger("bevlab.data")
 DEFAULT_DATAROOT = "data/synthetic"
 """The built-in synthetic world: generated (with its labels) on first use when missing."""
 DEFAULT_VERSION = "v1.0-synth"
-CLASS_SETTINGS = ("static", "static_object")
 LabelFormat = Literal["auto", "bevlab", "pon"]
 
 
@@ -41,26 +34,6 @@ def default_labels(dataroot: str | Path, version: str) -> Path:
     """Where labels live when not given: ``<dataroot>-labels/<version>`` (next to the dataroot)."""
     root = Path(dataroot)
     return root.parent / f"{root.name}-labels" / version
-
-
-def resolve_classes(classes: str | Sequence[str]) -> tuple[tuple[str, ...], tuple[str, ...], bool]:
-    """``(static_classes, object_classes, predict_occlusion)`` of a class setting or an explicit list."""
-    if isinstance(classes, str):
-        if classes == "static":
-            return STATIC_CLASSES, (), True
-        if classes == "static_object":
-            return PON_STATIC_CLASSES, OBJECT_CLASSES, False
-        raise ValueError(f"classes must be one of {CLASS_SETTINGS} or a list of class names, got {classes!r}")
-    names = list(classes)
-    known = (*STATIC_CLASSES, *OBJECT_CLASSES, OCCLUSION)
-    unknown = [c for c in names if c not in known]
-    if unknown or not names or len(set(names)) != len(names):
-        raise ValueError(f"classes: {unknown or names} invalid (each once, from {', '.join(known)})")
-    return (
-        tuple(c for c in names if c in STATIC_CLASSES),
-        tuple(c for c in names if c in OBJECT_CLASSES),
-        OCCLUSION in names,
-    )
 
 
 # ----------------------------------------------------------------------------------------------- the index
@@ -219,26 +192,15 @@ class NuScenesDataModule(ClipDataModule):
             )
         fmt = detect_label_format(self.labels_dir) if self.label_format == "auto" else self.label_format
         if fmt == "bevlab":
-            manifest = read_manifest(self.labels_dir)
-            if manifest is None:
-                raise ValueError(f"labels {self.labels_dir} has no {MANIFEST} (label_format=bevlab)")
-            if manifest.dataset_version != self.version:
-                raise ValueError(
-                    f"labels {self.labels_dir} were made for {manifest.dataset_version}, "
-                    f"not version {self.version}"
-                )
-            if manifest.grid != self.grid:
-                raise ValueError(f"labels {self.labels_dir} use grid {manifest.grid}, not {self.grid}")
-            if self.camera not in manifest.cameras:
-                raise ValueError(
-                    f"labels {self.labels_dir} hold cameras {manifest.cameras}, not {self.camera}: "
-                    f"rerun bevlab prepare nuscenes with --cameras {self.camera}"
-                )
-            if not manifest.complete:
-                log.warning(
-                    "labels %s: the last 'bevlab prepare' run did not finish; missing files are errors",
-                    self.labels_dir,
-                )
+            check_label_manifest(
+                self.labels_dir,
+                "nuscenes",
+                self.version,
+                self.grid,
+                self.camera,
+                f"bevlab prepare nuscenes --dataroot {self.dataroot} --version {self.version} "
+                f"--out {self.labels_dir} --cameras {self.camera}",
+            )
         return fmt
 
     def _reader(self) -> LabelReader:

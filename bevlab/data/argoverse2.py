@@ -1,0 +1,251 @@
+"""Argoverse 2 clips (real Sensor Dataset logs or the synthetic world in Argoverse 2 format) as a data module.
+
+The frames of a log are the ones ``bevlab prepare argoverse2`` labelled (every ``every``-th LiDAR sweep with
+its synchronised camera image, :func:`~bevlab.data.labels.argoverse2.log_frames`); a clip is ``N`` of them
+around a reference frame (:mod:`bevlab.data.clips`). Poses are in the reference frame's ground frame (its ego
+frame lowered onto the road, SPEC §1), so hills are handled per reference. Batches follow
+:mod:`bevlab.data.batch`; the class lists come from :data:`~bevlab.data.protocol.ARGOVERSE2_LAYOUT`. Splits
+are Argoverse 2's own train / val folders. See docs/data.md.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Sequence
+from pathlib import Path
+
+from bevlab.data.clip_dataset import ClipDataset, FrameRecord
+from bevlab.data.clip_module import ClipDataModule, check_label_manifest, resolve_classes
+from bevlab.data.labels.manifest import MANIFEST
+from bevlab.data.labels.reader import LabelReader
+from bevlab.data.protocol import ARGOVERSE2_LAYOUT
+from bevlab.geometry import BEVGrid
+
+log = logging.getLogger("bevlab.data")
+
+DEFAULT_ROOT = "data/synthetic-av2"
+"""The built-in synthetic world in Argoverse 2 format, generated (with its labels) on first use."""
+DEFAULT_SYNTH = {"preset": "small", "scenes": 8, "samples_per_scene": 8, "image_size": (128, 96), "seed": 0}
+"""How the built-in synthetic Argoverse 2 world is generated: 6 train + 2 val logs of 36 sweeps."""
+STAGES = ("train", "val")
+
+
+def default_labels(root: str | Path) -> Path:
+    """Where labels live when not given: ``<root>-labels`` (next to the root), one folder per split."""
+    root = Path(root)
+    return root.parent / f"{root.name}-labels"
+
+
+def index_logs(split_dir: Path, logs: Sequence[str], camera: str, every: int) -> dict[str, list[FrameRecord]]:
+    """The labelled frames of each log, in time order, with their poses in the city frame."""
+    from bevlab.data.labels.argoverse2 import Av2Log, log_frames
+
+    out: dict[str, list[FrameRecord]] = {}
+    for log_id in logs:
+        data = Av2Log(split_dir, log_id, camera)
+        out[log_id] = [
+            FrameRecord(
+                token=f.key,
+                image=str(f.image.absolute()),
+                image_hw=data.image_hw,
+                intrinsics=data.intrinsics,
+                world_from_cam=data.city_from_cam(f.image_ts),
+                world_from_ground=data.city_from_ground(f.image_ts),
+            )
+            for f in log_frames(split_dir, log_id, camera, every)
+        ]
+    return out
+
+
+class Argoverse2DataModule(ClipDataModule):
+    """Clips of Argoverse 2 (or of the synthetic world written in Argoverse 2 format).
+
+    Args:
+        root: Argoverse 2 Sensor Dataset root holding ``train/`` and ``val/`` log folders. The default is the
+            built-in synthetic world, generated with its labels on first use when missing.
+        labels: folder holding one ``bevlab prepare argoverse2`` label folder per split (``<labels>/train``,
+            ``<labels>/val``); default ``<root>-labels``.
+        train_logs: only these training log ids (default: every log of the train labels).
+        val_logs: only these validation log ids (default: every log of the val labels).
+        camera: the camera of the clips (portrait ``ring_front_center`` by default).
+        image_size: (H, W) the images are resized to (K scaled to match); portrait like the camera.
+        train_num_frames, train_ref_index, train_gap, eval_num_frames, eval_ref_index, eval_gap: the clips, as
+            in :class:`~bevlab.data.NuScenesDataModule`; gaps count labelled frames (``every`` LiDAR sweeps
+            apart: with the default ``--every 5``, 0.5 s like nuScenes keyframes).
+        image_label_stride: image-level labels are at ``image_size / stride`` (rounded up).
+        classes: ``static`` (drivable_area, ped_crossing, lane + occlusion), ``static_object`` (PON's
+            Argoverse classes: drivable_area + 7 objects) or a list of names (static classes, objects,
+            occlusion).
+        batch_size, num_workers, pin_memory, augment, jitter: as in :class:`~bevlab.data.NuScenesDataModule`.
+    """
+
+    layout = ARGOVERSE2_LAYOUT
+
+    def __init__(
+        self,
+        root: str = DEFAULT_ROOT,
+        labels: str | None = None,
+        train_logs: list[str] | None = None,
+        val_logs: list[str] | None = None,
+        camera: str = "ring_front_center",
+        image_size: tuple[int, int] = (128, 96),
+        train_num_frames: int = 4,
+        train_ref_index: int = 1,
+        train_gap: tuple[int, int] = (1, 3),
+        eval_num_frames: int = 5,
+        eval_ref_index: int = 1,
+        eval_gap: tuple[int, int] = (3, 3),
+        image_label_stride: int = 4,
+        classes: str | list[str] = "static",
+        batch_size: int = 2,
+        num_workers: int = 0,
+        pin_memory: bool = False,
+        augment: bool = True,
+        jitter: tuple[float, float, float, float] = (0.3, 0.3, 0.3, 0.05),
+    ) -> None:
+        super().__init__(
+            image_size=image_size,
+            train_num_frames=train_num_frames,
+            train_ref_index=train_ref_index,
+            train_gap=train_gap,
+            eval_num_frames=eval_num_frames,
+            eval_ref_index=eval_ref_index,
+            eval_gap=eval_gap,
+            image_label_stride=image_label_stride,
+            batch_size=batch_size,
+            num_workers=num_workers,
+            pin_memory=pin_memory,
+            augment=augment,
+            jitter=jitter,
+        )
+        self.save_hyperparameters()
+        from bevlab.data.labels.argoverse2 import CAMERAS
+
+        if camera not in CAMERAS:
+            raise ValueError(f"camera: unknown {camera!r}; Argoverse 2 cameras are {', '.join(CAMERAS)}")
+        for name, logs in (("train_logs", train_logs), ("val_logs", val_logs)):
+            if logs is not None and not logs:
+                raise ValueError(f"{name}: give at least one log id (or leave it unset)")
+        self.static_classes, self.object_classes, self.predict_occlusion = resolve_classes(
+            classes, self.layout
+        )
+        self.grid = BEVGrid()
+        self.root, self.camera = Path(root), camera
+        self.labels_dir = Path(labels) if labels else default_labels(root)
+        self.logs = {"train": train_logs, "val": val_logs}
+
+    # ------------------------------------------------------------------------------------------ data on disk
+    @property
+    def is_default_synthetic(self) -> bool:
+        return self.root == Path(DEFAULT_ROOT)
+
+    def prepare_data(self) -> None:
+        """Generate the built-in synthetic world and its labels when they are the default and missing."""
+        if not self.is_default_synthetic:
+            return
+        if not all((self.root / s).is_dir() for s in STAGES):
+            try:
+                from bevlab.data.synth import generate
+            except ImportError as err:
+                raise ValueError(
+                    f"root {self.root} does not exist and the synthetic world generator is not "
+                    f"available ({err})"
+                ) from err
+            log.info("generating the built-in synthetic Argoverse 2 world into %s (first use)", self.root)
+            generate(self.root, "av2", **DEFAULT_SYNTH)
+        from bevlab.data.labels.argoverse2 import prepare_argoverse2
+
+        for stage in STAGES:
+            if not (self.labels_dir / stage / MANIFEST).is_file():
+                log.info(
+                    "preparing the %s labels of %s into %s (first use)", stage, self.root, self.labels_dir
+                )
+                prepare_argoverse2(self.root, stage, self.labels_dir / stage, camera=self.camera)
+
+    def _command(self, stage: str) -> str:
+        return (
+            f"bevlab prepare argoverse2 --root {self.root} --split {stage} --out {self.labels_dir / stage} "
+            f"--camera {self.camera}"
+        )
+
+    def _stage_logs(self, stage: str) -> tuple[list[str], int]:
+        """The log ids of a stage (the label folder's, or the chosen subset) and the folder's ``every``."""
+        folder = self.labels_dir / stage
+        if not folder.is_dir():
+            raise ValueError(f"labels {folder} do not exist: run '{self._command(stage)}'")
+        manifest = check_label_manifest(
+            folder, "argoverse2", stage, self.grid, self.camera, self._command(stage)
+        )
+        if manifest.formats.get("pon", {}).get("classes") != list(self.layout.pon_classes):
+            raise ValueError(f"labels {folder} use other classes than {self.layout.pon_classes}")
+        chosen = self.logs[stage]
+        if chosen is not None:
+            missing = [log_id for log_id in chosen if log_id not in manifest.scenes]
+            if missing:
+                raise ValueError(f"{stage}_logs: {', '.join(missing[:5])} not labelled in {folder}")
+            return list(chosen), int(manifest.options.get("every", 1))
+        if not manifest.scenes:
+            raise ValueError(f"labels {folder} hold no log: run '{self._command(stage)}'")
+        return list(manifest.scenes), int(manifest.options.get("every", 1))
+
+    def _reader(self, stage: str) -> LabelReader:
+        return LabelReader(
+            self.labels_dir / stage,
+            "bevlab",
+            self.static_classes,
+            self.object_classes,
+            self.predict_occlusion,
+            self.grid,
+            self.layout,
+        )
+
+    # ------------------------------------------------------------------------------------------- datasets
+    def setup(self, stage: str | None = None) -> None:
+        if self._datasets:
+            return
+        self.prepare_data()
+        common = dict(image_size=self.image_size, image_label_stride=self.image_label_stride)
+        datasets = {}
+        for name, sampler, augment in (
+            ("train", self.train_clips, self.color_jitter()),
+            ("val", self.eval_clips, None),
+        ):
+            logs, every = self._stage_logs(name)
+            split_dir = self.root / name
+            if not split_dir.is_dir():
+                raise ValueError(f"root {self.root} has no {name}/ folder (the labels {self.labels_dir} do)")
+            index = index_logs(split_dir, logs, self.camera, every)
+            reader = self._reader(name)
+            missing = [r.token for recs in index.values() for r in recs if not reader.path(r.token).is_file()]
+            if missing:
+                raise ValueError(
+                    f"labels {self.labels_dir / name} lack {len(missing)} of the frames used (e.g. "
+                    f"{reader.path(missing[0])}): run '{self._command(name)}'"
+                )
+            empty = [log_id for log_id, recs in index.items() if not recs]
+            if empty:
+                raise ValueError(
+                    f"{name} logs without a labelled {self.camera} frame: {', '.join(empty[:5])}"
+                )
+            datasets[name] = ClipDataset(index, sampler, reader, augment=augment, **common)
+        self._datasets = datasets
+        log.info(
+            "Argoverse 2 clips: %d train, %d val (%s, %s)",
+            len(self._datasets["train"]),
+            len(self._datasets["val"]),
+            self.root,
+            self.camera,
+        )
+
+    # ---------------------------------------------------------------------------------------- statistics
+    def class_frequencies(self) -> dict[str, float]:
+        """Positive fraction of each of ``class_names`` on the training logs (for focal-loss alpha), from the
+        train label folder's ``stats.json``."""
+        if self._frequencies is None:
+            self.prepare_data()
+            logs, _ = self._stage_logs("train")
+            self._frequencies = self.stats_frequencies(self.labels_dir / "train", logs, self.camera)
+        return dict(self._frequencies)
+
+
+__all__ = ["DEFAULT_ROOT", "Argoverse2DataModule", "default_labels", "index_logs"]
