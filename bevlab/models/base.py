@@ -12,7 +12,7 @@ Shape letters: ``b`` batch, ``t`` frames of a clip, ``n`` images (``b * t`` or a
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from typing import NamedTuple
+from typing import ClassVar, NamedTuple
 
 import torch
 from torch import nn
@@ -29,7 +29,9 @@ class Backbone(nn.Module, ABC):
     """Shared image encoder: ``images`` ``n 3 h w`` (RGB in [0, 1], any size) -> :class:`BackboneOutput`.
 
     Subclasses set ``out_channels`` and ``skip_channels`` in ``__init__`` and normalise the images themselves
-    (e.g. ImageNet mean/std), so every backbone accepts the same input.
+    (e.g. ImageNet mean/std), so every backbone accepts the same input. Feature maps are taken to cover the
+    whole image (the ``align_corners=False`` convention of the warps); :class:`~bevlab.models.BEVNet` resizes
+    images to a multiple of 8 first, so stride-8 and stride-4 maps are exactly ``h/8`` and ``h/4``.
     """
 
     out_channels: int
@@ -39,26 +41,28 @@ class Backbone(nn.Module, ABC):
     def forward(self, images: torch.Tensor) -> BackboneOutput: ...
 
 
-class ImageBranchOutput(NamedTuple):
-    static: torch.Tensor
-    """``n s h' w'`` logits of the static classes (+ occlusion last when predicted) for every frame."""
-    objects: torch.Tensor | None
-    """``b o h' w'`` logits of the objects' ground footprints for the reference frames only (None: no objects)."""
-
-
 class ImageBranch(nn.Module, ABC):
-    """Image-level decoders (paper §III-A): static decoder on every frame, object decoder on the reference.
+    """Image-level decoders (paper §III-A): a static decoder for every frame, an object decoder for the
+    reference.
 
     Built by a factory called as ``factory(in_channels, skip_channels, num_static, num_objects)`` where
-    ``num_static`` counts occlusion when it is predicted. Outputs are logits at any stride of the image; the
-    network warps them to the BEV grid with the exact homographies.
+    ``num_static`` counts occlusion (last channel) when it is predicted and ``num_objects`` may be 0. Outputs
+    are logits at stride 4 of the image (any size: the network resamples and warps them with the exact
+    homographies). The two decoders are separate methods so that streaming can cache ``decode_static`` per
+    frame and run ``decode_objects`` only for a new reference frame.
     """
 
+    num_static: int
+    num_objects: int
+
     @abstractmethod
-    def forward(
-        self, features: torch.Tensor, skip: torch.Tensor, reference: torch.Tensor
-    ) -> ImageBranchOutput:
-        """``features`` ``n c h/8 w/8``, ``skip`` ``n cs h/4 w/4``, ``reference`` ``n`` bool (one True per clip)."""
+    def decode_static(self, features: torch.Tensor, skip: torch.Tensor) -> torch.Tensor:
+        """``features`` ``n c h/8 w/8``, ``skip`` ``n cs h/4 w/4`` -> ``n num_static h/4 w/4`` logits."""
+
+    @abstractmethod
+    def decode_objects(self, features: torch.Tensor, skip: torch.Tensor) -> torch.Tensor | None:
+        """Reference frames only: -> ``b num_objects h/4 w/4`` logits of the objects' ground footprints
+        (None when ``num_objects == 0``)."""
 
 
 class TemporalAggregator(nn.Module, ABC):
@@ -67,7 +71,12 @@ class TemporalAggregator(nn.Module, ABC):
     ``x`` ``b t c gh gw`` warped features, ``mask`` ``b t 1 gh gw`` bool FOV masks -> ``b c gh gw``. Must not
     depend on the order or the number of frames, and must treat masked-out cells as absent (not as zeros:
     features are signed); a cell seen by no frame gets 0. Built by a factory called as ``factory(channels)``.
+
+    ``reference_only = True`` (class attribute) tells the network to encode and pass only the reference frame
+    (``t == 1``): the paper's "no Temp" rows, which need no ego poses.
     """
+
+    reference_only: ClassVar[bool] = False
 
     @abstractmethod
     def forward(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor: ...
@@ -76,9 +85,11 @@ class TemporalAggregator(nn.Module, ABC):
 class BEVDecoder(nn.Module, ABC):
     """BEV decoder (paper §III-C): the aggregated map on the extended grid -> logits on the target grid.
 
-    Built by a factory called as ``factory(in_channels, skip_channels, num_outputs, extended_grid, target_grid)``
+    Built by a factory called as ``factory(in_channels, skip_channels, num_outputs, extended_grid,
+    target_grid)``
     where ``extended_grid`` is the full-resolution extended :class:`~bevlab.geometry.BEVGrid`.
-    ``forward(x, skip)``: ``x`` ``b c gh/8 gw/8`` and ``skip`` ``b cs gh/4 gw/4`` on the extended grid at strides
+    ``forward(x, skip)``: ``x`` ``b c gh/8 gw/8`` and ``skip`` ``b cs gh/4 gw/4`` on the extended grid at
+    strides
     8 and 4 -> ``b k th tw`` logits on the target grid at full resolution.
     """
 

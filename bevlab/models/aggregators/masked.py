@@ -1,0 +1,70 @@
+"""Parameter-free symmetric aggregators over the frames of a clip (paper Eq. 1).
+
+All take ``x`` ``b t c gh gw`` (warped features, any sign) and ``mask`` ``b t 1 gh gw`` (bool FOV masks) and
+return ``b c gh gw``; a cell that no frame sees gets 0. ``channels`` (the factory argument) is accepted for
+the
+interface and unused.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from bevlab.models.base import TemporalAggregator
+
+
+def _check(x: torch.Tensor, mask: torch.Tensor, who: str) -> torch.Tensor:
+    if x.ndim != 5 or mask.shape != (x.shape[0], x.shape[1], 1, *x.shape[3:]):
+        raise ValueError(
+            f"{who}: expected x b t c h w and mask b t 1 h w, got {tuple(x.shape)} and {tuple(mask.shape)}"
+        )
+    return mask.bool()
+
+
+class ReferenceOnly(TemporalAggregator):
+    """No temporal aggregation (the paper's rows without "Temp"): the network encodes the reference frame
+    only,
+    so no ego poses are needed. ``forward`` receives that single frame and masks it by its FOV."""
+
+    reference_only = True
+
+    def __init__(self, channels: int = 0) -> None:
+        super().__init__()
+        self.channels = channels
+
+    def forward(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        mask = _check(x, mask, "ReferenceOnly")
+        if x.shape[1] != 1:
+            raise ValueError(
+                f"ReferenceOnly aggregates the reference frame only (t = 1), got t = {x.shape[1]}; "
+                "use MaskedMax or MaskedMean for temporal aggregation"
+            )
+        return torch.where(mask[:, 0], x[:, 0], torch.zeros((), dtype=x.dtype, device=x.device))
+
+
+class MaskedMax(TemporalAggregator):
+    """Per-cell, per-channel maximum over the frames that see the cell (masked cells are -inf, not 0)."""
+
+    def __init__(self, channels: int = 0) -> None:
+        super().__init__()
+        self.channels = channels
+
+    def forward(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        mask = _check(x, mask, "MaskedMax")
+        out = x.masked_fill(~mask, float("-inf")).amax(dim=1)  # b c h w
+        seen = mask.any(dim=1)  # b 1 h w
+        return torch.where(seen, out, torch.zeros((), dtype=x.dtype, device=x.device))
+
+
+class MaskedMean(TemporalAggregator):
+    """Per-cell mean over exactly the frames that see the cell (sum over them / their count)."""
+
+    def __init__(self, channels: int = 0) -> None:
+        super().__init__()
+        self.channels = channels
+
+    def forward(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        mask = _check(x, mask, "MaskedMean")
+        total = torch.where(mask, x, torch.zeros((), dtype=x.dtype, device=x.device)).sum(dim=1)  # b c h w
+        count = mask.sum(dim=1).clamp_min(1).to(x.dtype)  # b 1 h w
+        return total / count

@@ -1,0 +1,349 @@
+"""``BEVNet``: the pure-torch network of SPEC §3 composed of injected components (no Lightning).
+
+``forward(batch)`` = :meth:`BEVNet.encode` every frame (backbone, static image decoder: nothing that depends
+on
+the reference) + :meth:`BEVNet.decode` (object decoder on the reference, warps to the reference BEV, temporal
+aggregation, BEV decoder). Streaming caches the encodings of past frames and calls ``decode`` only.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from typing import NamedTuple
+
+import torch
+from torch import nn
+
+from bevlab.geometry import (
+    BEVGrid,
+    bev_from_bev,
+    clip_img_from_bev,
+    fov_mask,
+    img_from_bev,
+    invert_rigid,
+    perturb_img_from_bev,
+    warp_bev_to_bev,
+    warp_image_to_bev,
+)
+from bevlab.models.aggregators import ReferenceOnly
+from bevlab.models.base import Backbone, BEVDecoder, ImageBranch, TemporalAggregator
+from bevlab.models.layers import resize_to
+
+OUTSIDE_LOGIT = -20.0
+"""Logit given to cells that no frame sees when there is no BEV decoder (probability ~ 0)."""
+
+ImageBranchFactory = Callable[[int, int, int, int], ImageBranch]
+AggregatorFactory = Callable[[int], TemporalAggregator]
+BEVDecoderFactory = Callable[[int, int, int, BEVGrid, BEVGrid], BEVDecoder]
+
+
+class FrameEncoding(NamedTuple):
+    """Everything computed from one image alone (cacheable per frame). Leading dims ``n`` or ``b t``."""
+
+    features: torch.Tensor
+    """``n c h/8 w/8`` backbone features."""
+    skip: torch.Tensor
+    """``n cs h/4 w/4`` backbone skip features."""
+    static: torch.Tensor | None
+    """``n s h/4 w/4`` logits of the static image decoder (static classes, occlusion last), or None."""
+
+    def map(self, fn: Callable[[torch.Tensor], torch.Tensor]) -> FrameEncoding:
+        """Apply ``fn`` to every tensor (e.g. ``lambda x: x.unflatten(0, (b, t))``)."""
+        return FrameEncoding(*(None if v is None else fn(v) for v in self))
+
+
+class BEVNetOutput(NamedTuple):
+    bev: torch.Tensor
+    """``b K gh gw`` logits on the target grid, channels in ``class_names`` order (static, objects,
+    occlusion)."""
+    image_static: torch.Tensor | None
+    """``b f s h/4 w/4`` static image logits of the encoded frames (None without an image branch)."""
+    image_objects: torch.Tensor | None
+    """``b o h/4 w/4`` object image logits of the reference frames (None without objects or image branch)."""
+    frames: torch.Tensor
+    """``b f`` int64: clip index of each frame in ``image_static`` (only the reference without temporal
+    aggregation)."""
+
+
+def _bi(x: torch.Tensor) -> torch.Tensor:
+    return torch.arange(x.shape[0], device=x.device)
+
+
+def _pad_to_8(n: int) -> int:
+    return max(8, 8 * round(n / 8))
+
+
+class BEVNet(nn.Module):
+    """The network of SPEC §3 / the paper, every part injected.
+
+    Args:
+        backbone: shared image encoder (stride 8 + stride-4 skip).
+        grid: the target BEV grid (from the data module).
+        num_static: static classes (without occlusion); num_objects: object classes; predict_occlusion: add
+        the
+            occlusion map. The output channels are ``num_static + num_objects (+ 1)`` in that order.
+        image_branch: factory ``(in_channels, skip_channels, num_static (+1), num_objects) -> ImageBranch``,
+        or
+            None for no image-level branch.
+        aggregator: factory ``channels -> TemporalAggregator``; :class:`ReferenceOnly` (the default) encodes
+        the
+            reference frame only.
+        bev_decoder: factory ``(in_channels, skip_channels, num_outputs, extended_grid, target_grid) ->
+            BEVDecoder``, or None: then the image-level logits warped to the target grid (and aggregated over
+            the
+            frames) are the prediction (the paper's "Img" rows; needs an image branch).
+        margins: extended-grid margins in metres (left/right, near, far), SPEC default 12 m.
+        post_mean: the "Post" baseline: at evaluation run the (single-frame) network with every frame as its
+        own
+            reference, warp the BEV probabilities to the reference and average them over the frames whose FOV
+            holds each cell. Training is unchanged (reference only). Needs ``ReferenceOnly``.
+        pose_noise_std: at evaluation, Gaussian noise (metres) on the four ground points defining the warp of
+        every
+            non-reference frame (paper Fig. 4 sweep); 0 disables. ``pose_noise_seed`` makes it repeatable
+            (None:
+            a fresh seed). It does not apply to ``post_mean``.
+    """
+
+    def __init__(
+        self,
+        backbone: Backbone,
+        grid: BEVGrid,
+        num_static: int,
+        num_objects: int = 0,
+        predict_occlusion: bool = True,
+        image_branch: ImageBranchFactory | None = None,
+        aggregator: AggregatorFactory = ReferenceOnly,
+        bev_decoder: BEVDecoderFactory | None = None,
+        margins: tuple[float, float, float] = (12.0, 12.0, 12.0),
+        post_mean: bool = False,
+        pose_noise_std: float = 0.0,
+        pose_noise_seed: int | None = 0,
+    ) -> None:
+        super().__init__()
+        if image_branch is None and bev_decoder is None:
+            raise ValueError(
+                "BEVNet: without a BEV decoder the image branch is the prediction: give one of them"
+            )
+        if num_static < 0 or num_objects < 0 or num_static + num_objects + predict_occlusion < 1:
+            raise ValueError("BEVNet: there must be at least one output class")
+        self.backbone = backbone
+        self.grid = grid
+        self.extended_grid = grid.extended(*margins, multiple=8)
+        self.grid8 = self.extended_grid.at_stride(8)
+        self.grid4 = self.extended_grid.at_stride(4)
+        self.num_static = num_static
+        self.num_objects = num_objects
+        self.predict_occlusion = predict_occlusion
+        self.num_outputs = num_static + num_objects + int(predict_occlusion)
+        self.post_mean = post_mean
+        self.pose_noise_std = float(pose_noise_std)
+        self.pose_noise_seed = pose_noise_seed
+        self._noise: torch.Generator | None = None
+
+        c, cs = backbone.out_channels, backbone.skip_channels
+        s = num_static + int(predict_occlusion)
+        self.image_branch = image_branch(c, cs, s, num_objects) if image_branch is not None else None
+        with_heatmaps = self.image_branch is not None
+        with_objects = with_heatmaps and num_objects > 0
+        if bev_decoder is not None:
+            self.aggregator8 = aggregator(c + (s if with_heatmaps else 0))
+            self.aggregator4 = aggregator(cs)
+            in8 = 2 * c + (s if with_heatmaps else 0) + (num_objects if with_objects else 0)
+            self.bev_decoder = bev_decoder(in8, 2 * cs, self.num_outputs, self.extended_grid, grid)
+        else:
+            self.aggregator_img = aggregator(s)
+            self.bev_decoder = None
+        self.reference_only = bool(getattr(self._aggregator, "reference_only", False))
+        if post_mean and not self.reference_only:
+            raise ValueError(
+                "BEVNet: post_mean averages single-frame predictions; use the ReferenceOnly aggregator"
+            )
+
+    @property
+    def _aggregator(self) -> TemporalAggregator:
+        return self.aggregator8 if self.bev_decoder is not None else self.aggregator_img
+
+    # ------------------------------------------------------------------------------------------------ encode
+    def encode(self, images: torch.Tensor) -> FrameEncoding:
+        """Per-frame work: ``images`` ``n 3 h w`` (RGB in [0, 1], any size) -> :class:`FrameEncoding`.
+
+        Images are resized to the nearest multiple of 8 first (a few pixels), so that feature maps cover the
+        image
+        exactly and the warps stay exact at every stride.
+        """
+        h, w = images.shape[-2:]
+        x = resize_to(images, (_pad_to_8(h), _pad_to_8(w)))
+        features, skip = self.backbone(x)  # n c h/8 w/8, n cs h/4 w/4
+        static = self.image_branch.decode_static(features, skip) if self.image_branch is not None else None
+        return FrameEncoding(features, skip, static)
+
+    # ------------------------------------------------------------------------------------------------ decode
+    def decode(
+        self,
+        encoding: FrameEncoding,
+        img_from_bev: torch.Tensor,
+        image_hw: tuple[int, int],
+        ref_index: torch.Tensor,
+    ) -> BEVNetOutput:
+        """Fuse the encodings of a clip into the reference BEV.
+
+        Args:
+            encoding: per-frame encodings with leading dims ``b t``.
+            img_from_bev: ``b t 3 3`` reference BEV -> image of each frame
+            (``bevlab.geometry.clip_img_from_bev``).
+            image_hw: size ``(H, W)`` of the images the homographies are for.
+            ref_index: ``b`` int64, the reference frame among the ``t``.
+        """
+        b, t = img_from_bev.shape[:2]
+        bi = torch.arange(b, device=img_from_bev.device)
+        ref_index = ref_index.to(img_from_bev.device).long()
+        h_flat = img_from_bev.flatten(0, 1)  # (b t) 3 3
+        ref_h = img_from_bev[bi, ref_index]  # b 3 3
+        flat = encoding.map(lambda v: v.flatten(0, 1))
+        objects = None
+        if self.image_branch is not None:
+            objects = self.image_branch.decode_objects(
+                encoding.features[bi, ref_index], encoding.skip[bi, ref_index]
+            )
+
+        if self.bev_decoder is None:
+            bev = self._image_prediction(flat.static, objects, h_flat, ref_h, image_hw, b, t)
+        else:
+            feat8, mask8 = warp_image_to_bev(flat.features, h_flat, self.grid8, image_hw)  # (b t) c g8
+            parts = [feat8]
+            if flat.static is not None:
+                parts.append(warp_image_to_bev(flat.static.sigmoid(), h_flat, self.grid8, image_hw)[0])
+            x8 = torch.cat(parts, dim=1).unflatten(0, (b, t))  # b t (c + s) g8
+            mask8 = mask8.unflatten(0, (b, t))
+            fused = [self.aggregator8(x8, mask8)]  # b (c + s) g8
+            if objects is not None:
+                fused.append(warp_image_to_bev(objects.sigmoid(), ref_h, self.grid8, image_hw)[0])  # b o g8
+            fused.append(feat8.unflatten(0, (b, t))[bi, ref_index])  # b c g8: the reference's own features
+            skip4, mask4 = warp_image_to_bev(flat.skip, h_flat, self.grid4, image_hw)  # (b t) cs g4
+            skip4 = skip4.unflatten(0, (b, t))
+            skip = torch.cat(
+                [self.aggregator4(skip4, mask4.unflatten(0, (b, t))), skip4[bi, ref_index]], dim=1
+            )
+            bev = self.bev_decoder(torch.cat(fused, dim=1), skip)  # b K gh gw
+        static = None if encoding.static is None else encoding.static
+        frames = torch.arange(t, device=bi.device).expand(b, t)
+        return BEVNetOutput(bev, static, objects, frames)
+
+    def _image_prediction(
+        self,
+        static: torch.Tensor,
+        objects: torch.Tensor | None,
+        h_flat: torch.Tensor,
+        ref_h: torch.Tensor,
+        image_hw: tuple[int, int],
+        b: int,
+        t: int,
+    ) -> torch.Tensor:
+        """No BEV decoder: warp the image logits to the target grid, aggregate over frames, add the
+        objects."""
+        warped, mask = warp_image_to_bev(static, h_flat, self.grid, image_hw)  # (b t) s gh gw
+        mask = mask.unflatten(0, (b, t))
+        agg = self.aggregator_img(warped.unflatten(0, (b, t)), mask)  # b s gh gw
+        parts = [agg[:, : self.num_static]]
+        if self.num_objects:
+            if objects is None:
+                raise ValueError("BEVNet: objects need an image branch with an object decoder")
+            parts.append(warp_image_to_bev(objects, ref_h, self.grid, image_hw)[0])
+        parts.append(agg[:, self.num_static :])
+        bev = torch.cat(parts, dim=1)
+        return torch.where(mask.any(dim=1), bev, torch.full_like(bev, OUTSIDE_LOGIT))
+
+    # ------------------------------------------------------------------------------------------------ forward
+    def clip_homographies(self, batch: Mapping[str, torch.Tensor]) -> torch.Tensor:
+        """``b t 3 3`` reference BEV -> image homographies of a batch, with pose noise at evaluation."""
+        h = clip_img_from_bev(batch["intrinsics"], batch["world_from_cam"], batch["ref_index"])
+        if self.training or self.pose_noise_std <= 0:
+            return h
+        if self._noise is None:
+            self._noise = torch.Generator()
+            if self.pose_noise_seed is None:
+                self._noise.seed()
+            else:
+                self._noise.manual_seed(self.pose_noise_seed)
+        noisy = perturb_img_from_bev(h, self.grid, self.pose_noise_std, self._noise)
+        t = h.shape[1]
+        is_ref = torch.arange(t, device=h.device)[None] == batch["ref_index"].to(h.device)[:, None]  # b t
+        return torch.where(is_ref[..., None, None], h, noisy)
+
+    def forward(self, batch: Mapping[str, torch.Tensor]) -> BEVNetOutput:
+        """A clip batch (``bevlab.data.batch``: images, intrinsics, world_from_cam, ref_index) -> BEV
+        logits."""
+        images = batch["images"]  # b t 3 h w
+        b, t = images.shape[:2]
+        image_hw = (int(images.shape[-2]), int(images.shape[-1]))
+        ref_index = batch["ref_index"].to(images.device).long()
+        if self.post_mean and not self.training and t > 1:
+            return self._post_mean(batch)
+        h = self.clip_homographies(batch).to(images.device)  # b t 3 3
+        if self.reference_only:
+            bi = _bi(images)
+            images, h = images[bi, ref_index][:, None], h[bi, ref_index][:, None]
+            frames = ref_index[:, None]
+            ref_index = torch.zeros_like(ref_index)
+        else:
+            frames = torch.arange(t, device=images.device).expand(b, t)
+        enc = self.encode(images.flatten(0, 1)).map(lambda v: v.unflatten(0, images.shape[:2]))
+        out = self.decode(enc, h, image_hw, ref_index)
+        return out._replace(frames=frames)
+
+    def _post_mean(self, batch: Mapping[str, torch.Tensor]) -> BEVNetOutput:
+        """Every frame as its own reference, BEV probabilities warped to the reference and averaged where
+        seen."""
+        images = batch["images"]
+        b, t = images.shape[:2]
+        image_hw = (int(images.shape[-2]), int(images.shape[-1]))
+        bi = _bi(images)
+        ref_index = batch["ref_index"].to(images.device).long()
+        k = batch["intrinsics"].to(images.device, torch.float64)  # b t 3 3
+        world_from_cam = batch["world_from_cam"].to(images.device, torch.float64)  # b t 4 4
+        own_h = img_from_bev(k, invert_rigid(world_from_cam), world_from_cam)  # b t 3 3: each frame's own BEV
+        ref_h = clip_img_from_bev(k, world_from_cam, ref_index)  # b t 3 3: the reference BEV (no pose noise)
+        world_from_ref = world_from_cam[bi, ref_index][:, None].expand(b, t, 4, 4)
+        ref_from_own = bev_from_bev(world_from_ref, world_from_cam).flatten(0, 1)  # (b t) 3 3
+        enc = self.encode(images.flatten(0, 1))  # (b t) ...
+        single = self.decode(
+            enc.map(lambda v: v[:, None]),
+            own_h.flatten(0, 1)[:, None],
+            image_hw,
+            torch.zeros(b * t, dtype=torch.long, device=images.device),
+        )
+        probs, cover = warp_bev_to_bev(
+            single.bev.sigmoid(), ref_from_own, self.grid, self.grid
+        )  # (b t) K gh gw
+        seen = cover & fov_mask(ref_h.flatten(0, 1), self.grid, image_hw)[:, None]  # (b t) 1 gh gw
+        probs, seen = probs.unflatten(0, (b, t)), seen.unflatten(0, (b, t))
+        mean = torch.where(seen, probs, torch.zeros_like(probs)).sum(1) / seen.sum(1).clamp_min(
+            1
+        )  # b K gh gw
+        own = single.bev.unflatten(0, (b, t))[bi, ref_index]  # b K gh gw: the reference's own logits
+        eps = 1e-6
+        bev = torch.where(seen.any(1), torch.logit(mean.clamp(eps, 1 - eps)), own)
+        static = None if single.image_static is None else single.image_static.unflatten(0, (b, t)).squeeze(2)
+        objects = (
+            None if single.image_objects is None else single.image_objects.unflatten(0, (b, t))[bi, ref_index]
+        )
+        frames = torch.arange(t, device=images.device).expand(b, t)
+        return BEVNetOutput(bev, static, objects, frames)
+
+
+def output_class_slices(num_static: int, num_objects: int, predict_occlusion: bool) -> dict[str, slice]:
+    """Channel ranges of the groups in the BEV logits (``static``, ``objects``, ``occlusion``)."""
+    return {
+        "static": slice(0, num_static),
+        "objects": slice(num_static, num_static + num_objects),
+        "occlusion": slice(num_static + num_objects, num_static + num_objects + int(predict_occlusion)),
+    }
+
+
+__all__ = [
+    "BEVNet",
+    "BEVNetOutput",
+    "FrameEncoding",
+    "OUTSIDE_LOGIT",
+    "output_class_slices",
+]

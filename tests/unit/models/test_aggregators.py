@@ -1,0 +1,103 @@
+"""Temporal aggregators: symmetric, correct for signed features and for cells that no frame sees."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from bevlab.models import MaskedMax, MaskedMean, ReferenceOnly
+
+AGGREGATORS = [MaskedMax, MaskedMean]
+
+
+@st.composite
+def clips(draw, max_frames: int = 5):
+    b = draw(st.integers(1, 2))
+    t = draw(st.integers(1, max_frames))
+    c = draw(st.integers(1, 3))
+    h, w = draw(st.integers(1, 4)), draw(st.integers(1, 4))
+    seed = draw(st.integers(0, 2**31 - 1))
+    g = torch.Generator().manual_seed(seed)
+    x = torch.randn(b, t, c, h, w, generator=g, dtype=torch.float64) * 10 - 3  # signed, mostly negative
+    mask = torch.rand(b, t, 1, h, w, generator=g) < draw(st.floats(0.0, 1.0))
+    perm = torch.randperm(t, generator=g)
+    return x, mask, perm
+
+
+@settings(max_examples=60, deadline=None)
+@given(clips())
+def test_invariant_to_frame_order(clip):
+    x, mask, perm = clip
+    for agg in (MaskedMax(), MaskedMean()):
+        assert torch.allclose(agg(x, mask), agg(x[:, perm], mask[:, perm]), rtol=0, atol=1e-12)
+
+
+@settings(max_examples=60, deadline=None)
+@given(clips(), st.integers(0, 4))
+def test_max_invariant_to_duplicated_frames(clip, which):
+    x, mask, _ = clip
+    j = which % x.shape[1]
+    dup_x = torch.cat([x, x[:, j : j + 1]], dim=1)
+    dup_mask = torch.cat([mask, mask[:, j : j + 1]], dim=1)
+    assert torch.equal(MaskedMax()(x, mask), MaskedMax()(dup_x, dup_mask))
+
+
+@settings(max_examples=60, deadline=None)
+@given(clips())
+def test_mean_is_the_average_over_exactly_the_frames_that_see_each_cell(clip):
+    x, mask, _ = clip
+    out = MaskedMean()(x, mask).numpy()
+    xn, mn = x.numpy(), mask.numpy()
+    b, t, c, h, w = xn.shape
+    for i in range(b):
+        for y in range(h):
+            for z in range(w):
+                seen = [n for n in range(t) if mn[i, n, 0, y, z]]
+                expected = np.mean([xn[i, n, :, y, z] for n in seen], axis=0) if seen else np.zeros(c)
+                np.testing.assert_allclose(out[i, :, y, z], expected, rtol=1e-12, atol=1e-12)
+
+
+@settings(max_examples=60, deadline=None)
+@given(clips())
+def test_max_is_the_maximum_over_the_frames_that_see_each_cell(clip):
+    x, mask, _ = clip
+    out = MaskedMax()(x, mask)
+    inf = torch.tensor(float("-inf"), dtype=x.dtype)
+    expected = torch.where(mask, x, inf).amax(1)
+    seen = mask.any(1).expand_as(expected)
+    assert torch.equal(out[seen], expected[seen])  # negative features stay negative (no multiply-by-0)
+    assert torch.equal(out[~seen], torch.zeros_like(out[~seen]))
+
+
+@pytest.mark.parametrize("agg", AGGREGATORS)
+def test_cell_outside_every_fov_gets_nothing(agg):
+    x = torch.full((1, 3, 2, 2, 2), 1e6)
+    x[0, 1] = -1e6
+    mask = torch.ones(1, 3, 1, 2, 2, dtype=torch.bool)
+    mask[0, :, 0, 1, 1] = False
+    out = agg()(x, mask)
+    assert torch.equal(out[0, :, 1, 1], torch.zeros(2))
+
+
+@pytest.mark.parametrize("agg", AGGREGATORS)
+def test_gradients_flow_only_into_seen_frames(agg):
+    x = torch.randn(1, 3, 2, 4, 4, requires_grad=True)
+    mask = torch.rand(1, 3, 1, 4, 4) < 0.5
+    agg()(x, mask).sum().backward()
+    assert torch.isfinite(x.grad).all()
+    assert torch.equal(x.grad[~mask.expand_as(x)], torch.zeros_like(x.grad[~mask.expand_as(x)]))
+
+
+def test_reference_only_takes_one_frame():
+    x = torch.randn(2, 1, 3, 4, 4)
+    mask = torch.rand(2, 1, 1, 4, 4) < 0.5
+    out = ReferenceOnly()(x, mask)
+    assert torch.equal(out, torch.where(mask[:, 0], x[:, 0], torch.zeros(())))
+    assert ReferenceOnly.reference_only and not MaskedMax.reference_only
+    with pytest.raises(ValueError, match="reference frame only"):
+        ReferenceOnly()(torch.randn(2, 3, 3, 4, 4), torch.ones(2, 3, 1, 4, 4, dtype=torch.bool))
+    with pytest.raises(ValueError, match="expected x b t c h w and mask b t 1 h w"):
+        MaskedMax()(torch.randn(2, 3, 3, 4, 4), torch.ones(2, 3, 4, 4, dtype=torch.bool))
