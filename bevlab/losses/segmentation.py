@@ -1,0 +1,115 @@
+"""The training objective of SPEC §3.5: focal loss on the BEV, image static, image object and image occlusion
+outputs, with occluded cells down-weighted."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+
+from bevlab.losses.focal import focal_loss
+from bevlab.models.layers import resize_to
+from bevlab.models.network import BEVNetOutput
+
+
+@dataclass(frozen=True)
+class LossWeights:
+    """Weight of every loss term (defaults: the authors' code)."""
+
+    bev: float = 1.0
+    image_static: float = 2.0
+    image_objects: float = 20.0
+    image_occlusion: float = 0.002
+
+
+class BEVSegmentationLoss(nn.Module):
+    """Focal loss (per-class alpha) on every supervised output of :class:`~bevlab.models.BEVNet`.
+
+    Regions: BEV cells that are ``valid & fov``; image pixels of ``image_mask``. Static and object classes
+    weigh
+    ``occluded_weight`` (default 0.1; 1.0 = the FOV setting) on occluded cells (BEV: ``fov & ~visible``;
+    image: the
+    pixels whose occlusion label is set, when occlusion is predicted); the occlusion map itself weighs 1 on
+    the
+    whole region. Image logits are resampled to the label size (``image_labels``), bilinearly.
+
+    Args:
+        num_static, num_objects, predict_occlusion: the class layout (static, objects, occlusion last).
+        alpha: ``K`` per-class focal alpha (None: no alpha weighting).
+    """
+
+    def __init__(
+        self,
+        num_static: int,
+        num_objects: int,
+        predict_occlusion: bool,
+        alpha: torch.Tensor | None = None,
+        gamma: float = 2.0,
+        occluded_weight: float = 0.1,
+        weights: LossWeights | Mapping[str, float] = LossWeights(),
+    ) -> None:
+        super().__init__()
+        if not 0.0 <= occluded_weight <= 1.0:
+            raise ValueError(f"occluded_weight must be in [0, 1], got {occluded_weight}")
+        self.num_static, self.num_objects, self.predict_occlusion = num_static, num_objects, predict_occlusion
+        self.num_classes = num_static + num_objects + int(predict_occlusion)
+        if alpha is not None and alpha.shape != (self.num_classes,):
+            raise ValueError(f"alpha: expected {self.num_classes} values, got shape {tuple(alpha.shape)}")
+        self.register_buffer("alpha", alpha.float() if alpha is not None else None, persistent=False)
+        self.gamma = gamma
+        self.occluded_weight = occluded_weight
+        self.weights = weights if isinstance(weights, LossWeights) else LossWeights(**dict(weights))
+
+    def _alpha(self, sl: slice) -> torch.Tensor | None:
+        return None if self.alpha is None else self.alpha[sl]
+
+    def forward(self, out: BEVNetOutput, batch: Mapping[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        """Loss terms (unweighted) and ``loss`` (the weighted sum)."""
+        ns, no, occ = self.num_static, self.num_objects, self.predict_occlusion
+        k = self.num_classes
+        labels = batch["labels"]  # b K gh gw
+        if labels.shape[1] != k or out.bev.shape[1] != k:
+            raise ValueError(
+                f"loss: labels have {labels.shape[1]} and logits {out.bev.shape[1]} channels, expected {k}"
+            )
+        ow = self.occluded_weight
+        region = (batch["valid"] & batch["fov"])[:, None].float()  # b 1 gh gw
+        down = torch.where(batch["visible"][:, None], 1.0, ow) * region
+        bev_weight = torch.cat([down.expand(-1, ns + no, -1, -1), region.expand(-1, int(occ), -1, -1)], dim=1)
+        terms = {"bev": focal_loss(out.bev, labels, bev_weight, self.alpha, self.gamma)}
+
+        if out.image_static is not None:
+            b, f = out.image_static.shape[:2]
+            bi = torch.arange(b, device=labels.device)
+            img_labels = batch["image_labels"][bi[:, None], out.frames].flatten(0, 1)  # (b f) K ih iw
+            img_mask = batch["image_mask"][bi[:, None], out.frames].flatten(0, 1).float()  # (b f) 1 ih iw
+            logits = resize_to(out.image_static.flatten(0, 1), img_labels.shape[-2:])  # (b f) s ih iw
+            occluded = img_labels[:, k - 1 : k] if occ else torch.zeros_like(img_mask, dtype=torch.bool)
+            img_down = torch.where(occluded, ow, 1.0) * img_mask
+            if ns:
+                terms["image_static"] = focal_loss(
+                    logits[:, :ns], img_labels[:, :ns], img_down, self._alpha(slice(0, ns)), self.gamma
+                )
+            if occ:
+                terms["image_occlusion"] = focal_loss(
+                    logits[:, ns:], img_labels[:, k - 1 :], img_mask, self._alpha(slice(k - 1, k)), self.gamma
+                )
+            if out.image_objects is not None and no:
+                ref = batch["ref_index"].to(labels.device).long()
+                obj_labels = batch["image_labels"][bi, ref]  # b K ih iw
+                obj_mask = batch["image_mask"][bi, ref].float()
+                obj_occluded = (
+                    obj_labels[:, k - 1 : k] if occ else torch.zeros_like(obj_mask, dtype=torch.bool)
+                )
+                obj_logits = resize_to(out.image_objects, obj_labels.shape[-2:])
+                terms["image_objects"] = focal_loss(
+                    obj_logits,
+                    obj_labels[:, ns : ns + no],
+                    torch.where(obj_occluded, ow, 1.0) * obj_mask,
+                    self._alpha(slice(ns, ns + no)),
+                    self.gamma,
+                )
+        terms["loss"] = sum(getattr(self.weights, name) * value for name, value in terms.items())
+        return terms
