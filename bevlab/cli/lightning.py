@@ -3,10 +3,42 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 from lightning.pytorch.cli import LightningArgumentParser, LightningCLI
 
 from bevlab.data.base import BEVDataModule
+
+DATA_LINKS: dict[str, str] = {
+    "class_names": "model.init_args.class_names",
+    "static_classes": "model.init_args.static_classes",
+    "object_classes": "model.init_args.object_classes",
+    "grid": "model.init_args.grid",
+    "class_frequencies": "model.init_args.class_frequencies",
+}
+"""Data-module attributes linked into the model's init args when the data module is instantiated."""
+
+
+def _plain(value: Any) -> Any:
+    """Checkpoint-safe plain values (hparams are loaded with ``weights_only=True``)."""
+    if hasattr(value, "to_dict"):
+        return value.to_dict()
+    if isinstance(value, (tuple, list)):
+        return [_plain(v) for v in value]
+    if isinstance(value, dict):
+        return {str(k): float(v) for k, v in value.items()}
+    return value
+
+
+def _data_attribute(name: str):
+    def get(data: BEVDataModule) -> Any:
+        value = getattr(data, name, None)
+        if callable(value):  # e.g. class_frequencies() reads a statistics file
+            value = value()
+        return _plain(value)
+
+    get.__name__ = f"data_{name}"
+    return get
 
 
 class BEVLabCLI(LightningCLI):
@@ -18,7 +50,15 @@ class BEVLabCLI(LightningCLI):
     """
 
     def add_arguments_to_parser(self, parser: LightningArgumentParser) -> None:
-        """Hook for links between data and model options (sizes that come from the data)."""
+        """Link the class layout, the grid and the class frequencies from the data module into the model.
+
+        The links apply when the data module is instantiated, so they are not options of the model (the data
+        decides) and they land in the checkpoint's hyperparameters as plain values.
+        """
+        for attribute, target in DATA_LINKS.items():
+            parser.link_arguments(
+                "data", target, compute_fn=_data_attribute(attribute), apply_on="instantiate"
+            )
 
 
 def run_lightning_cli(args: Sequence[str] | None, run: bool = True) -> BEVLabCLI:

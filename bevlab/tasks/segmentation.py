@@ -1,0 +1,296 @@
+"""``BEVSegmentationTask``: the one LightningModule of bevlab (a thin wrapper around
+:class:`~bevlab.models.BEVNet`).
+
+Components are injected (``class_path`` in YAML): a backbone instance and factories for the parts whose sizes
+depend on others. Every ablation row of SPEC §3 is a YAML overlay of these arguments. The class layout and the
+grid come from the data module (linked by the CLI, see :mod:`bevlab.cli.lightning`).
+"""
+
+from __future__ import annotations
+
+import logging
+import warnings
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+
+import lightning as L
+import torch
+from lightning.pytorch.cli import LRSchedulerCallable, OptimizerCallable
+from rich.console import Console
+
+from bevlab.data.protocol import OCCLUSION
+from bevlab.geometry import BEVGrid
+from bevlab.losses import BEVSegmentationLoss, LossWeights, alpha_from_frequencies
+from bevlab.metrics import BEVIoU, class_thresholds, iou_table
+from bevlab.models.aggregators import ReferenceOnly
+from bevlab.models.backbones import ResNetBackbone
+from bevlab.models.base import Backbone, BEVDecoder, ImageBranch, TemporalAggregator
+from bevlab.models.bev_decoder import ResidualBEVDecoder
+from bevlab.models.network import BEVNet, BEVNetOutput
+from bevlab.viz import prediction_panel, save_png
+
+log = logging.getLogger("bevlab.tasks")
+DEFAULT_LOSS_WEIGHTS = LossWeights()
+
+
+class BEVSegmentationTask(L.LightningModule):
+    """Train and evaluate BEV segmentation of static classes, objects and occlusion (SPEC §3).
+
+    Args:
+        backbone: the shared image encoder (default: the light ``ResNetBackbone()``, resnet18 up to layer2).
+        image_branch: factory of the image-level branch, e.g. ``StaticObjectImageBranch``; None: no image
+        branch.
+        aggregator: factory of the temporal aggregator: ``ReferenceOnly`` (no Temp), ``MaskedMax``,
+        ``MaskedMean``.
+        bev_decoder: factory of the BEV decoder; None: the warped image-level outputs are the prediction
+        ("Img").
+        post_mean: the "Post" baseline (see :class:`~bevlab.models.BEVNet`).
+        class_names: output channel order (static, objects, then ``occlusion`` when predicted); with ``grid``,
+            ``static_classes`` and ``object_classes`` linked from the data module by the CLI.
+        margins: extended-grid margins (metres): left/right, near, far.
+        class_frequencies: positive fraction per class on the training split (focal alpha); None: alpha 0.5.
+        alpha_power: how strongly alpha follows the frequencies (see ``alpha_from_frequencies``).
+        focal_gamma: focal-loss gamma (the paper: 2).
+        occluded_weight: loss weight of occluded cells (default 0.1; 1.0 = the FOV setting).
+        loss_weights: weight of every loss term (default: the authors' 1 / 2 / 20 / 0.002).
+        thresholds: probability threshold(s) for the IoU: one value, a list in class order or ``{class:
+        value}``.
+        eval_pose_noise_std: pose noise (metres) on the warps of non-reference frames at
+        validation/test/predict.
+        optimizer / lr_scheduler: injected by LightningCLI (``OptimizerCallable`` / ``LRSchedulerCallable``).
+        monitor: the logged metric a scheduler such as ReduceLROnPlateau follows.
+        val_images: how many validation samples to draw each epoch (TensorBoard, else PNG under the log dir).
+    """
+
+    def __init__(
+        self,
+        backbone: Backbone | None = None,
+        image_branch: Callable[[int, int, int, int], ImageBranch] | None = None,
+        aggregator: Callable[[int], TemporalAggregator] = ReferenceOnly,
+        bev_decoder: Callable[[int, int, int, BEVGrid, BEVGrid], BEVDecoder] | None = ResidualBEVDecoder,
+        post_mean: bool = False,
+        class_names: Sequence[str] = (),
+        static_classes: Sequence[str] = (),
+        object_classes: Sequence[str] = (),
+        grid: BEVGrid | None = None,
+        margins: tuple[float, float, float] = (12.0, 12.0, 12.0),
+        class_frequencies: Mapping[str, float] | None = None,
+        alpha_power: float = 0.5,
+        focal_gamma: float = 2.0,
+        occluded_weight: float = 0.1,
+        loss_weights: LossWeights = DEFAULT_LOSS_WEIGHTS,
+        thresholds: float | Sequence[float] | Mapping[str, float] = 0.5,
+        eval_pose_noise_std: float = 0.0,
+        optimizer: OptimizerCallable = torch.optim.Adam,
+        lr_scheduler: LRSchedulerCallable | None = None,
+        monitor: str = "val/iou_mean",
+        val_images: int = 4,
+    ) -> None:
+        super().__init__()
+        with warnings.catch_warnings():
+            # Lightning suggests ignore=['backbone']; that would break load_from_checkpoint under
+            # LightningCLI,
+            # where the hyperparameters hold the backbone's class_path config (DESIGN.md pitfalls)
+            warnings.filterwarnings("ignore", message=r"Attribute '\w+' is an instance of `nn.Module`")
+            self.save_hyperparameters()
+        self.class_names, self.static_classes, self.object_classes = _check_layout(
+            class_names, static_classes, object_classes
+        )
+        self.predict_occlusion = OCCLUSION in self.class_names
+        self.grid = _as_grid(grid)
+        self.net = BEVNet(
+            backbone if backbone is not None else ResNetBackbone(),
+            self.grid,
+            num_static=len(self.static_classes),
+            num_objects=len(self.object_classes),
+            predict_occlusion=self.predict_occlusion,
+            image_branch=image_branch,
+            aggregator=aggregator,
+            bev_decoder=bev_decoder,
+            margins=tuple(margins),
+            post_mean=post_mean,
+            pose_noise_std=eval_pose_noise_std,
+        )
+        if class_frequencies is None:
+            log.warning(
+                "no class_frequencies (the data module has none): focal-loss alpha is 0.5 for every class"
+            )
+            alpha = torch.full((len(self.class_names),), 0.5)
+        else:
+            alpha = alpha_from_frequencies(self.class_names, class_frequencies, power=alpha_power)
+        self.loss = BEVSegmentationLoss(
+            len(self.static_classes),
+            len(self.object_classes),
+            self.predict_occlusion,
+            alpha,
+            focal_gamma,
+            occluded_weight,
+            loss_weights,
+        )
+        self.thresholds = class_thresholds(self.class_names, thresholds)
+        self.metrics = torch.nn.ModuleDict(
+            {
+                f"{stage}_{setting}": BEVIoU(self.class_names, setting, thresholds)
+                for stage in ("val", "test")
+                for setting in ("visible", "fov")
+            }
+        )
+        self.optimizer_factory = optimizer
+        self.lr_scheduler_factory = lr_scheduler
+        self.monitor = monitor
+        self.val_images = val_images
+        self._panels: list = []
+
+    # ------------------------------------------------------------------------------------------------ steps
+    def forward(self, batch: Mapping[str, torch.Tensor]) -> BEVNetOutput:
+        return self.net(batch)
+
+    def training_step(self, batch: Mapping[str, torch.Tensor], batch_idx: int) -> torch.Tensor:
+        out = self.net(batch)
+        terms = self.loss(out, batch)
+        bs = batch["images"].shape[0]
+        self.log_dict(
+            {f"train/loss_{k}" if k != "loss" else "train/loss": v for k, v in terms.items()},
+            batch_size=bs,
+            prog_bar=False,
+        )
+        self.log("loss", terms["loss"], batch_size=bs, prog_bar=True, logger=False)
+        return terms["loss"]
+
+    def _eval_step(self, stage: str, batch: Mapping[str, torch.Tensor], batch_idx: int) -> None:
+        out = self.net(batch)
+        terms = self.loss(out, batch)
+        self.log(f"{stage}/loss", terms["loss"], batch_size=batch["images"].shape[0], sync_dist=True)
+        for setting in ("visible", "fov"):
+            self.metrics[f"{stage}_{setting}"].update(
+                out.bev, batch["labels"], batch["fov"], batch["visible"], batch["valid"]
+            )
+        if stage == "val" and len(self._panels) < self.val_images and not self._skip_images():
+            region = (batch["valid"] & batch["fov"]).cpu()
+            for i in range(min(batch["images"].shape[0], self.val_images - len(self._panels))):
+                self._panels.append(
+                    prediction_panel(
+                        out.bev[i].float().cpu(),
+                        batch["labels"][i].cpu(),
+                        region[i],
+                        self.class_names,
+                        self.thresholds.tolist(),
+                    )
+                )
+
+    def validation_step(self, batch: Mapping[str, torch.Tensor], batch_idx: int) -> None:
+        self._eval_step("val", batch, batch_idx)
+
+    def test_step(self, batch: Mapping[str, torch.Tensor], batch_idx: int) -> None:
+        self._eval_step("test", batch, batch_idx)
+
+    def predict_step(self, batch: Mapping[str, torch.Tensor], batch_idx: int) -> dict:
+        out = self.net(batch)
+        return {
+            "token": batch.get("token"),
+            "probabilities": out.bev.sigmoid(),
+            "class_names": self.class_names,
+        }
+
+    # ------------------------------------------------------------------------------------------------ epochs
+    def on_validation_epoch_end(self) -> None:
+        self._end_epoch("val")
+
+    def on_test_epoch_end(self) -> None:
+        self._end_epoch("test")
+
+    def _end_epoch(self, stage: str) -> None:
+        metrics = [self.metrics[f"{stage}_visible"], self.metrics[f"{stage}_fov"]]
+        if (
+            int(metrics[0].gt.sum() + metrics[0].fp.sum()) == 0
+            and int(metrics[1].gt.sum() + metrics[1].fp.sum()) == 0
+        ):
+            for m in metrics:
+                m.reset()
+            return
+        values = {}
+        for m in metrics:
+            suffix = "" if m.setting == "visible" else "_fov"
+            for key, value in m.compute().items():
+                name = (
+                    f"{stage}/iou{suffix}_mean"
+                    if key == "mean"
+                    else (
+                        f"{stage}/{key.replace('iou/', f'iou{suffix}/')}"
+                        if key.startswith("iou/")
+                        else f"{stage}/{key}{suffix}"
+                    )
+                )
+                values[name] = value.float()
+        self.log_dict(values, sync_dist=False)
+        trainer = self._trainer
+        if trainer is not None and trainer.is_global_zero and not trainer.sanity_checking:
+            Console().print(iou_table(metrics, split=self._split_name(stage)))
+            self._write_panels()
+        for m in metrics:
+            m.reset()
+        self._panels = []
+
+    def _split_name(self, stage: str) -> str:
+        dm = getattr(self._trainer, "datamodule", None) if self._trainer is not None else None
+        for attr in (f"{stage}_split", "split"):
+            value = getattr(dm, attr, None)
+            if isinstance(value, str):
+                return f"{stage} ({attr}={value})"
+        return stage
+
+    def _skip_images(self) -> bool:
+        t = self._trainer
+        return t is None or self.val_images <= 0 or bool(t.sanity_checking) or bool(t.fast_dev_run)
+
+    def _write_panels(self) -> None:
+        if not self._panels:
+            return
+        from lightning.pytorch.loggers import TensorBoardLogger
+
+        epoch = self.current_epoch
+        for logger in self.loggers:
+            if isinstance(logger, TensorBoardLogger):
+                for i, panel in enumerate(self._panels):
+                    logger.experiment.add_image(f"val/prediction_{i}", panel, epoch, dataformats="HWC")
+                return
+        root = Path(self._trainer.log_dir or self._trainer.default_root_dir)
+        for i, panel in enumerate(self._panels):
+            save_png(root / "val_images" / f"epoch{epoch:03d}_{i}.png", panel)
+
+    # ------------------------------------------------------------------------------------------------ optim
+    def configure_optimizers(self):
+        params = [p for p in self.parameters() if p.requires_grad]
+        optimizer = self.optimizer_factory(params)
+        if self.lr_scheduler_factory is None:
+            return optimizer
+        scheduler = self.lr_scheduler_factory(optimizer)
+        return {"optimizer": optimizer, "lr_scheduler": {"scheduler": scheduler, "monitor": self.monitor}}
+
+
+def _as_grid(grid: BEVGrid | Mapping | None) -> BEVGrid:
+    if grid is None:
+        return BEVGrid()
+    if isinstance(grid, BEVGrid):
+        return grid
+    if isinstance(grid, Mapping):
+        return BEVGrid(**{k: float(v) for k, v in grid.items()})
+    raise TypeError(f"grid: expected a BEVGrid or its fields, got {type(grid).__name__}")
+
+
+def _check_layout(
+    class_names: Sequence[str], static_classes: Sequence[str], object_classes: Sequence[str]
+) -> tuple[tuple[str, ...], tuple[str, ...], tuple[str, ...]]:
+    names, static, objects = tuple(class_names), tuple(static_classes), tuple(object_classes)
+    if not names:
+        raise ValueError(
+            "BEVSegmentationTask: class_names is empty; the CLI links it from the data module "
+            "(data.class_names), in Python pass class_names, static_classes and object_classes"
+        )
+    expected = (*static, *objects)
+    if names not in (expected, (*expected, OCCLUSION)):
+        raise ValueError(
+            f"BEVSegmentationTask: class_names {list(names)} must be static_classes {list(static)} "
+            f"+ object_classes {list(objects)} (+ '{OCCLUSION}' last)"
+        )
+    return names, static, objects

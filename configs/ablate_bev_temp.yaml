@@ -1,0 +1,40 @@
+# The user's example: BEV decoder + temporal aggregation, no image branch (the paper's "BEV+Temp" row) at the
+# quickstart's light CPU size, as one complete config:
+#   bevlab fit --config configs/ablate_bev_temp.yaml
+# The same row on another setup is the overlay configs/ablations/components/bev_temp.yaml, e.g.
+#   bevlab fit --config configs/paper_static.yaml --config configs/ablations/components/bev_temp.yaml
+seed_everything: 0
+trainer:
+  max_epochs: 8
+  log_every_n_steps: 10
+  callbacks:
+    - class_path: lightning.pytorch.callbacks.ModelCheckpoint
+      init_args:
+        monitor: val/iou_mean
+        mode: max
+        save_last: true
+        filename: "epoch{epoch:03d}-miou{val/iou_mean:.4f}"
+        auto_insert_metric_name: false
+model:
+  class_path: bevlab.tasks.BEVSegmentationTask
+  init_args:
+    backbone:
+      class_path: bevlab.models.ResNetBackbone
+      init_args:
+        name: resnet18
+        stages: 2
+        out_channels: 64
+    image_branch: null            # no image-level branch
+    aggregator:                   # temporal aggregation over every frame of the clip
+      class_path: bevlab.models.MaskedMax
+    bev_decoder:
+      class_path: bevlab.models.ResidualBEVDecoder
+      init_args:
+        channels: 64
+        blocks: 2
+        up_channels: 32
+    optimizer:
+      class_path: torch.optim.Adam
+      init_args:
+        lr: 1.0e-3
+        weight_decay: 1.0e-4

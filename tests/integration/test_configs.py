@@ -1,0 +1,131 @@
+"""Every config in configs/ parses and runs one training step (fast_dev_run) on tiny data; CLI checkpoints
+load."""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+
+import pytest
+import torch
+import yaml
+
+from bevlab.cli.lightning import run_lightning_cli
+
+REPO = Path(__file__).resolve().parents[2]
+CONFIGS = REPO / "configs"
+ALL = sorted(p.relative_to(CONFIGS).as_posix() for p in CONFIGS.rglob("*.yaml"))
+
+TINY_DATA = {
+    "data": {
+        "class_path": "bevlab.testing.WarpedWorldDataModule",
+        "init_args": {
+            "train_clips": 2,
+            "val_clips": 1,
+            "frames": 3,
+            "image_size": [40, 64],
+            "batch_size": 1,
+            "grid": {"x_min": -8.0, "x_max": 8.0, "z_min": 1.0, "z_max": 17.0, "resolution": 0.5},
+            "static_classes": ["drivable_area", "walkway"],
+            "object_classes": ["car"],
+            "predict_occlusion": True,
+        },
+    },
+}
+FAST = {
+    "trainer": {
+        "fast_dev_run": True,
+        "logger": False,
+        "enable_progress_bar": False,
+        "enable_model_summary": False,
+        "callbacks": [],
+    }
+}  # (parsed, then dropped: no checkpoint)
+
+
+def composition(name: str) -> list[str]:
+    """The configs a user would combine with ``name``, in order (a complete config stands alone)."""
+    if name == "base.yaml":
+        return ["base.yaml", "model/light.yaml"]
+    if name.startswith(("model/", "data/")):
+        return ["base.yaml", "model/light.yaml", name] if name.startswith("data/") else ["base.yaml", name]
+    if name.startswith("ablations/"):
+        return ["base.yaml", "model/light.yaml", name]
+    if "/" not in name:  # quickstart.yaml, paper_*.yaml, ablate_*.yaml: complete runs
+        return [name]
+    raise AssertionError(f"tests/integration/test_configs.py does not know how to compose {name}; add a rule")
+
+
+def _write(tmp_path: Path, name: str, content: dict) -> str:
+    path = tmp_path / name
+    path.write_text(yaml.safe_dump(content))
+    return str(path)
+
+
+def _args(tmp_path: Path, name: str) -> list[str]:
+    args = ["fit"]
+    for c in composition(name):
+        args += ["--config", str(CONFIGS / c)]
+    # small data last (the data configs themselves are checked with their own tiny sizes below)
+    if not name.startswith("data/"):
+        args += ["--config", _write(tmp_path, "tiny_data.yaml", TINY_DATA)]
+    args += ["--config", _write(tmp_path, "fast.yaml", FAST), "--trainer.default_root_dir", str(tmp_path)]
+    return args
+
+
+def test_the_config_list_is_complete():
+    for required in (
+        "base.yaml",
+        "quickstart.yaml",
+        "ablate_bev_temp.yaml",
+        "model/light.yaml",
+        "model/deeplab.yaml",
+        "model/resnet50.yaml",
+        "ablations/components/img.yaml",
+        "ablations/components/bev.yaml",
+        "ablations/components/img_temp.yaml",
+        "ablations/components/img_bev.yaml",
+        "ablations/components/bev_temp.yaml",
+        "ablations/components/img_bev_temp.yaml",
+        "ablations/components/img_bev_temp_resnet.yaml",
+        "ablations/components/post_mean.yaml",
+    ):
+        assert required in ALL, required
+
+
+@pytest.mark.parametrize("name", ALL)
+def test_every_config_runs_one_training_step(name, tmp_path, capsys):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        cli = run_lightning_cli(_args(tmp_path, name))
+    assert cli.trainer.global_step == 1
+    assert "BEV IoU [%]" in capsys.readouterr().out
+
+
+def test_a_cli_checkpoint_loads_with_the_default_weights_only(tmp_path):
+    """Under LightningCLI the hyperparameters are plain config values: load_from_checkpoint rebuilds the
+    model."""
+    from bevlab.tasks import BEVSegmentationTask
+
+    args = _args(tmp_path, "ablations/components/img_bev_temp.yaml")
+    fast = {
+        "trainer": {
+            "max_steps": 1,
+            "limit_val_batches": 1,
+            "logger": False,
+            "enable_progress_bar": False,
+            "enable_model_summary": False,
+        }
+    }
+    args[args.index(str(tmp_path / "fast.yaml"))] = _write(tmp_path, "steps.yaml", fast)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        cli = run_lightning_cli(args)
+    ckpt = next((tmp_path / "checkpoints").glob("last.ckpt"))
+    restored = BEVSegmentationTask.load_from_checkpoint(ckpt)  # weights_only default (True on torch >= 2.6)
+    assert restored.class_names == ("drivable_area", "walkway", "car", "occlusion")
+    assert restored.hparams["class_frequencies"] == cli.model.hparams["class_frequencies"]
+    batch = next(iter(cli.datamodule.val_dataloader()))
+    cli.model.eval(), restored.eval()
+    with torch.no_grad():
+        assert torch.equal(cli.model(batch).bev, restored(batch).bev)

@@ -1,0 +1,144 @@
+"""BEVSegmentationTask: steps, the IoU table, validation pictures, checkpoints, optimisers, layout errors."""
+
+from __future__ import annotations
+
+import functools
+
+import lightning as L
+import pytest
+import torch
+
+from bevlab.geometry import BEVGrid
+from bevlab.models import MaskedMax, ResidualBEVDecoder, ResNetBackbone, StaticObjectImageBranch
+from bevlab.tasks import BEVSegmentationTask
+from bevlab.testing import WarpedWorldDataModule
+
+GRID = BEVGrid(-8.0, 8.0, 1.0, 17.0, 0.5)
+
+
+def tiny(dm: WarpedWorldDataModule, **kwargs) -> BEVSegmentationTask:
+    torch.manual_seed(0)
+    args = dict(
+        backbone=ResNetBackbone(out_channels=16),
+        image_branch=functools.partial(StaticObjectImageBranch, channels=8),
+        aggregator=MaskedMax,
+        bev_decoder=functools.partial(ResidualBEVDecoder, channels=16, blocks=1, up_channels=8),
+        class_names=dm.class_names,
+        static_classes=dm.static_classes,
+        object_classes=dm.object_classes,
+        grid=dm.grid,
+        margins=(2.0, 2.0, 2.0),
+        class_frequencies=dm.class_frequencies(),
+    )
+    args.update(kwargs)
+    return BEVSegmentationTask(**args)
+
+
+def trainer(tmp_path, **kwargs) -> L.Trainer:
+    defaults = dict(
+        default_root_dir=tmp_path,
+        max_epochs=1,
+        logger=False,
+        enable_checkpointing=False,
+        enable_progress_bar=False,
+        enable_model_summary=False,
+        num_sanity_val_steps=0,
+    )
+    defaults.update(kwargs)
+    return L.Trainer(**defaults)
+
+
+@pytest.fixture
+def dm():
+    return WarpedWorldDataModule(
+        train_clips=2,
+        val_clips=2,
+        image_size=(40, 64),
+        grid=GRID,
+        object_classes=("car",),
+        predict_occlusion=True,
+    )
+
+
+def test_fit_and_validate_print_the_table_and_save_pictures(dm, tmp_path, capsys):
+    task = tiny(dm, val_images=3)
+    t = trainer(tmp_path)
+    t.fit(task, dm)
+    out = " ".join(capsys.readouterr().out.split())
+    assert "BEV IoU [%], split 'val'" in out and "6 classes" in out
+    assert "no ground truth (left out of the means): occlusion" in out  # the flat world occludes nothing
+    pictures = sorted((tmp_path / "val_images").glob("*.png"))
+    assert [p.name for p in pictures] == ["epoch000_0.png", "epoch000_1.png"]  # 2 val clips < 3 asked for
+    metrics = t.callback_metrics
+    for key in (
+        "val/iou/drivable_area",
+        "val/iou_fov/car",
+        "val/iou_mean",
+        "val/iou_fov_mean",
+        "val/4-Mean",
+        "val/loss",
+        "train/loss",
+        "train/loss_bev",
+        "train/loss_image_objects",
+    ):
+        assert key in metrics, key
+    t.test(task, dm)
+    assert "split 'test'" in " ".join(capsys.readouterr().out.split())
+    assert "test/iou/walkway" in t.callback_metrics
+
+
+def test_load_from_checkpoint_gives_identical_outputs(dm, tmp_path):
+    task = tiny(dm, eval_pose_noise_std=0.0)
+    t = trainer(tmp_path, max_steps=2, limit_val_batches=0)
+    t.fit(task, dm)
+    path = tmp_path / "model.ckpt"
+    t.save_checkpoint(path)
+    # built in Python, the hyperparameters hold the injected objects: load them with weights_only=False
+    restored = BEVSegmentationTask.load_from_checkpoint(path, weights_only=False)
+    batch = next(iter(dm.val_dataloader()))
+    task.eval(), restored.eval()
+    with torch.no_grad():
+        assert torch.equal(task(batch).bev, restored(batch).bev)
+    assert restored.class_names == task.class_names and restored.grid == task.grid
+    assert torch.equal(restored.loss.alpha, task.loss.alpha)
+
+
+def test_tensorboard_pictures_and_scheduler(dm, tmp_path):
+    from lightning.pytorch.loggers import TensorBoardLogger
+
+    task = tiny(
+        dm,
+        optimizer=functools.partial(torch.optim.SGD, lr=0.01),
+        lr_scheduler=functools.partial(torch.optim.lr_scheduler.ReduceLROnPlateau, mode="max"),
+    )
+    config = task.configure_optimizers()
+    assert (
+        isinstance(config["optimizer"], torch.optim.SGD)
+        and config["lr_scheduler"]["monitor"] == "val/iou_mean"
+    )
+    logger = TensorBoardLogger(tmp_path, name="tb")
+    trainer(tmp_path, logger=logger, max_epochs=1).fit(task, dm)
+    events = list((tmp_path / "tb").rglob("events.out.tfevents.*"))
+    assert events and not (tmp_path / "val_images").exists()
+
+
+def test_frozen_parameters_are_not_optimised(dm):
+    task = tiny(dm, backbone=ResNetBackbone(out_channels=16, frozen_stages=3))
+    params = task.configure_optimizers().param_groups[0]["params"]
+    assert all(p.requires_grad for p in params)
+    assert not any(p is q for p in params for q in task.net.backbone.trunk.parameters())
+
+
+def test_layout_errors(dm):
+    with pytest.raises(ValueError, match="class_names is empty"):
+        BEVSegmentationTask()
+    with pytest.raises(ValueError, match="must be static_classes"):
+        BEVSegmentationTask(
+            class_names=["car", "drivable_area"], static_classes=["drivable_area"], object_classes=["car"]
+        )
+
+
+def test_missing_frequencies_fall_back_to_uniform_alpha(dm, caplog):
+    task = tiny(dm, class_frequencies=None)
+    assert torch.equal(task.loss.alpha, torch.full((len(dm.class_names),), 0.5))
+    assert "no class_frequencies" in caplog.text
