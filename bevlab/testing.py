@@ -161,10 +161,9 @@ def random_clip(
     bi = torch.arange(batch)
     fov = fov_mask(h[bi, ref], grid, image_hw)
     labels = all_labels[bi, ref]
-    stride = image_label_stride
     own = [
-        _own_image_labels(all_labels[i].float(), valid_all[i].float(), k[i], world_from_cam[i], grid, image_hw, stride)
-        for i in range(batch)
+        _own_image_labels(labels_i.float(), valid_i.float(), k_i, pose_i, grid, image_hw, image_label_stride)
+        for labels_i, valid_i, k_i, pose_i in zip(all_labels, valid_all, k, world_from_cam, strict=True)
     ]
     return {
         "images": torch.rand(batch, frames, 3, *image_hw, generator=g),

@@ -201,26 +201,19 @@ class BEVSegmentationTask(L.LightningModule):
 
     def _end_epoch(self, stage: str) -> None:
         metrics = [self.metrics[f"{stage}_visible"], self.metrics[f"{stage}_fov"]]
-        if (
-            int(metrics[0].gt.sum() + metrics[0].fp.sum()) == 0
-            and int(metrics[1].gt.sum() + metrics[1].fp.sum()) == 0
-        ):
-            for m in metrics:
-                m.reset()
+        if not metrics[0].update_called:  # e.g. limit_val_batches=0
             return
         values = {}
         for m in metrics:
-            suffix = "" if m.setting == "visible" else "_fov"
+            # val/iou/car, val/iou_fov/car, val/iou_mean, val/iou_fov_mean, val/4-Mean, val/4-Mean_fov
+            s = "" if m.setting == "visible" else "_fov"
             for key, value in m.compute().items():
-                name = (
-                    f"{stage}/iou{suffix}_mean"
-                    if key == "mean"
-                    else (
-                        f"{stage}/{key.replace('iou/', f'iou{suffix}/')}"
-                        if key.startswith("iou/")
-                        else f"{stage}/{key}{suffix}"
-                    )
-                )
+                if key == "mean":
+                    name = f"{stage}/iou{s}_mean"
+                elif key.startswith("iou/"):
+                    name = f"{stage}/iou{s}/{key[4:]}"
+                else:
+                    name = f"{stage}/{key}{s}"
                 values[name] = value.float()
         self.log_dict(values, sync_dist=False)
         trainer = self._trainer
