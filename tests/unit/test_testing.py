@@ -12,9 +12,16 @@ from bevlab.geometry import BEVGrid
 from bevlab.testing import _COLOURS, WarpedWorldDataModule, random_clip, warped_world_clip
 
 DTYPES = {
-    "images": torch.float32, "intrinsics": torch.float64, "world_from_cam": torch.float64, "ref_index": torch.int64,
-    "labels": torch.bool, "fov": torch.bool, "visible": torch.bool, "valid": torch.bool,
-    "image_labels": torch.bool, "image_mask": torch.bool,
+    "images": torch.float32,
+    "intrinsics": torch.float64,
+    "world_from_cam": torch.float64,
+    "ref_index": torch.int64,
+    "labels": torch.bool,
+    "fov": torch.bool,
+    "visible": torch.bool,
+    "valid": torch.bool,
+    "image_labels": torch.bool,
+    "image_mask": torch.bool,
 }
 
 
@@ -25,9 +32,16 @@ def check_contract(batch: dict, b: int, t: int, k: int, image_hw, grid: BEVGrid,
     h, w = image_hw
     ih, iw = -(-h // stride), -(-w // stride)
     shapes = {
-        "images": (b, t, 3, h, w), "intrinsics": (b, t, 3, 3), "world_from_cam": (b, t, 4, 4), "ref_index": (b,),
-        "labels": (b, k, *grid.shape), "fov": (b, *grid.shape), "visible": (b, *grid.shape),
-        "valid": (b, *grid.shape), "image_labels": (b, t, k, ih, iw), "image_mask": (b, t, 1, ih, iw),
+        "images": (b, t, 3, h, w),
+        "intrinsics": (b, t, 3, 3),
+        "world_from_cam": (b, t, 4, 4),
+        "ref_index": (b,),
+        "labels": (b, k, *grid.shape),
+        "fov": (b, *grid.shape),
+        "visible": (b, *grid.shape),
+        "valid": (b, *grid.shape),
+        "image_labels": (b, t, k, ih, iw),
+        "image_mask": (b, t, 1, ih, iw),
     }
     for key, shape in shapes.items():
         assert tuple(batch[key].shape) == shape, key
@@ -43,7 +57,9 @@ def test_random_clip_follows_the_batch_contract():
     check_contract(batch, 3, 4, len(names), (37, 61), grid)
     occ = batch["labels"][:, -1]
     assert torch.equal(occ, batch["fov"] & ~batch["visible"])  # the occlusion channel is fov & occluded
-    assert 0.2 < batch["fov"].float().mean() < 0.9 and batch["image_mask"].any() and batch["image_labels"].any()
+    assert (
+        0.2 < batch["fov"].float().mean() < 0.9 and batch["image_mask"].any() and batch["image_labels"].any()
+    )
     assert torch.equal(random_clip(3, 4, (37, 61), grid, names, seed=1)["labels"], batch["labels"])
     fixed = random_clip(2, 3, ref_index=2, grid=grid)
     assert fixed["ref_index"].tolist() == [2, 2]
@@ -52,8 +68,15 @@ def test_random_clip_follows_the_batch_contract():
 def test_warped_world_pictures_agree_with_the_labels():
     """Images and labels take different paths (world -> image, world -> BEV -> image): they must agree."""
     static = ("drivable_area", "ped_crossing", "walkway", "carpark")
-    clip = warped_world_clip(3, frames=3, ref_index=1, image_hw=(96, 160), static_classes=static,
-                             object_classes=("car",), image_label_stride=1)
+    clip = warped_world_clip(
+        3,
+        frames=3,
+        ref_index=1,
+        image_hw=(96, 160),
+        static_classes=static,
+        object_classes=("car",),
+        image_label_stride=1,
+    )
     img = clip["images"]  # t 3 h w
     for frame in range(3):
         labels, mask = clip["image_labels"][frame], clip["image_mask"][frame, 0]
@@ -70,16 +93,44 @@ def test_warped_world_pictures_agree_with_the_labels():
 
 def test_warped_world_data_module():
     grid = BEVGrid(-8.0, 8.0, 1.0, 17.0, 0.5)
-    dm = WarpedWorldDataModule(train_clips=3, val_clips=2, frames=2, ref_index=0, image_size=(40, 64), grid=grid,
-                               object_classes=("car", "pedestrian"), predict_occlusion=True, batch_size=2)
-    assert dm.class_names == ("drivable_area", "ped_crossing", "walkway", "carpark", "car", "pedestrian", OCCLUSION)
+    dm = WarpedWorldDataModule(
+        train_clips=3,
+        val_clips=2,
+        frames=2,
+        ref_index=0,
+        image_size=(40, 64),
+        grid=grid,
+        object_classes=("car", "pedestrian"),
+        predict_occlusion=True,
+        batch_size=2,
+    )
+    assert dm.class_names == (
+        "drivable_area",
+        "ped_crossing",
+        "walkway",
+        "carpark",
+        "car",
+        "pedestrian",
+        OCCLUSION,
+    )
     batch = next(iter(dm.val_dataloader()))
     check_contract(batch, 2, 2, 7, (40, 64), grid)
     freq = dm.class_frequencies()
     assert list(freq) == list(dm.class_names) and 0.2 < freq["drivable_area"] < 0.9 and freq[OCCLUSION] == 0
-    again = next(iter(WarpedWorldDataModule(train_clips=3, val_clips=2, frames=2, ref_index=0, image_size=(40, 64),
-                                            grid=grid, object_classes=("car", "pedestrian"),
-                                            predict_occlusion=True).val_dataloader()))
+    again = next(
+        iter(
+            WarpedWorldDataModule(
+                train_clips=3,
+                val_clips=2,
+                frames=2,
+                ref_index=0,
+                image_size=(40, 64),
+                grid=grid,
+                object_classes=("car", "pedestrian"),
+                predict_occlusion=True,
+            ).val_dataloader()
+        )
+    )
     assert torch.equal(batch["images"], again["images"])
     with pytest.raises(ValueError, match="ref_index 3 is not among 2 frames"):
         WarpedWorldDataModule(frames=2, ref_index=3)

@@ -117,7 +117,7 @@ def test_tensorboard_pictures_and_scheduler(dm, tmp_path):
         and config["lr_scheduler"]["monitor"] == "val/iou_mean"
     )
     logger = TensorBoardLogger(tmp_path, name="tb")
-    trainer(tmp_path, logger=logger, max_epochs=1).fit(task, dm)
+    trainer(tmp_path, logger=logger, max_epochs=1, log_every_n_steps=1).fit(task, dm)
     events = list((tmp_path / "tb").rglob("events.out.tfevents.*"))
     assert events and not (tmp_path / "val_images").exists()
 

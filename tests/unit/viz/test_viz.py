@@ -6,7 +6,15 @@ import cv2
 import numpy as np
 import torch
 
-from bevlab.viz import FN_COLOUR, FP_COLOUR, TP_COLOUR, colour_labels, confusion_map, prediction_panel, save_png
+from bevlab.viz import (
+    FN_COLOUR,
+    FP_COLOUR,
+    TP_COLOUR,
+    colour_labels,
+    confusion_map,
+    prediction_panel,
+    save_png,
+)
 from bevlab.viz.bev import IGNORED_COLOUR, TN_COLOUR, class_colour
 
 
@@ -34,8 +42,9 @@ def test_panel_and_png(tmp_path):
     logits[0, :5] = 5.0
     labels = torch.zeros(3, 10, 12, dtype=torch.bool)
     labels[0, :5] = True
-    panel = prediction_panel(logits, labels, torch.ones(10, 12, dtype=torch.bool), ["a", "b", "c"], columns=3,
-                             min_tile=40)
+    panel = prediction_panel(
+        logits, labels, torch.ones(10, 12, dtype=torch.bool), ["a", "b", "c"], columns=3, min_tile=40
+    )
     tile = 40 if 40 % 12 == 0 else 12 * -(-40 // 12)
     assert panel.shape == (2 * (tile * 10 // 12 + 2), 3 * (tile + 2), 3)
     path = save_png(tmp_path / "sub" / "panel.png", panel)
