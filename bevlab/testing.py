@@ -2,8 +2,7 @@
 
 - :func:`random_clip`: a batch that follows :mod:`bevlab.data.batch` exactly (keys, dtypes, shapes), with
   plausible forward cameras on a moving ego car, random BEV labels and masks from the geometry core; for
-  shape,
-  gradient and loss tests.
+  shape, gradient and loss tests.
 - :class:`WarpedWorldDataModule`: clips of a random flat world (road, walkways, crossings, car parks, objects)
   whose images are the world's class-coloured ground warped into each camera with
   :func:`bevlab.geometry.warp_bev_to_image`; labels are the same world on the reference BEV grid. Exact,
@@ -122,11 +121,9 @@ def random_clip(
 
     Cameras: a front camera on an ego car driving 2-6 m between frames with a slight random yaw; the reference
     frame is ``ref_index`` (default: a random frame per clip). Labels, occlusion and ignore masks are smooth
-    random
-    blobs; ``fov`` comes from the geometry (``fov_mask``), ``visible = fov & ~occluded``, and the occlusion
-    channel (when ``"occlusion"`` is in ``class_names``) is ``fov & occluded``. ``image_labels`` are each
-    frame's
-    own labels warped into its image (the reference's are ``labels``).
+    random blobs; ``fov`` comes from the geometry (``fov_mask``), ``visible = fov & ~occluded``, and the
+    occlusion channel (when ``"occlusion"`` is in ``class_names``) is ``fov & occluded``. ``image_labels`` are
+    each frame's own labels warped into its image (the reference's are ``labels``).
     """
     grid = grid or BEVGrid()
     g = torch.Generator().manual_seed(seed)
@@ -206,8 +203,7 @@ _OBJECTS = {  # class: (width m, length m, rgb, where)
 
 def _world(g: torch.Generator, grid: BEVGrid, static: Sequence[str], objects: Sequence[str]):
     """Random world on ``grid`` (BEV = world X, Y): class maps ``C gh gw`` (static then objects), an RGB
-    texture
-    ``3 gh gw`` and the road centre line ``X(Y)`` as a function."""
+    texture ``3 gh gw`` and the road centre line ``X(Y)`` as a function."""
     u = lambda lo, hi: lo + (hi - lo) * torch.rand((), generator=g, dtype=torch.float64).item()  # noqa: E731
     a, b, c = u(-2.0, 2.0), u(-0.08, 0.08), u(-0.002, 0.002)
     half = u(3.5, 7.0)
@@ -383,8 +379,7 @@ class WarpedWorldDataModule(BEVDataModule):
             ``val_on_train``, which evaluates on the training clips: for overfit tests).
         frames / ref_index: clip length and reference frame; frame_gap_m: ego travel between frames (metres).
         image_size: ``(H, W)`` of the rendered images; grid: the target BEV grid.
-        static_classes / object_classes / predict_occlusion: the class layout (occlusion is all-negative
-        here).
+        static_classes / object_classes / predict_occlusion: the class layout (the occlusion map is empty).
     """
 
     def __init__(

@@ -51,10 +51,8 @@ def alpha_from_frequencies(
 
     ``alpha / (1 - alpha) = ((1 - f) / f) ** power``: ``power = 1`` balances positives and negatives fully
     (``alpha = 1 - f``), ``power = 0`` gives 0.5 for every class; the default 0.5 is the usual
-    inverse-square-root
-    balancing. Clamped to ``limits``. Without frequencies (None) or for a class missing from them, alpha is
-    0.5
-    (with a warning).
+    inverse-square-root balancing. Clamped to ``limits``. Without frequencies (None) or for a class missing
+    from them, alpha is 0.5 (with a warning).
     """
     names = tuple(class_names)
     if frequencies is None:

@@ -28,12 +28,9 @@ class BEVSegmentationLoss(nn.Module):
     """Focal loss (per-class alpha) on every supervised output of :class:`~bevlab.models.BEVNet`.
 
     Regions: BEV cells that are ``valid & fov``; image pixels of ``image_mask``. Static and object classes
-    weigh
-    ``occluded_weight`` (default 0.1; 1.0 = the FOV setting) on occluded cells (BEV: ``fov & ~visible``;
-    image: the
-    pixels whose occlusion label is set, when occlusion is predicted); the occlusion map itself weighs 1 on
-    the
-    whole region. Image logits are resampled to the label size (``image_labels``), bilinearly.
+    weigh ``occluded_weight`` (default 0.1; 1.0 = the FOV setting) on occluded cells (BEV: ``fov & ~visible``;
+    image: the pixels whose occlusion label is set, when occlusion is predicted); the occlusion map itself
+    weighs 1 on the whole region. Image logits are resampled to the label size (``image_labels``), bilinearly.
 
     Args:
         num_static, num_objects, predict_occlusion: the class layout (static, objects, occlusion last).

@@ -2,8 +2,7 @@
 
 Per class, ``IoU = sum TP / (sum TP + sum FP + sum FN)`` over the **whole evaluation set** (not a mean of
 per-image IoUs), counted on the cells of the evaluation region, with ``prediction = sigmoid(logit) >
-threshold``
-(per-class thresholds). Regions (``setting``):
+threshold`` (per-class thresholds). Regions (``setting``):
 
 - ``"visible"`` (the paper's standard): ``valid & fov & visible`` (occluded cells excluded);
 - ``"fov"`` (the paper's "(F)"): ``valid & fov``.

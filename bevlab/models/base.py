@@ -42,8 +42,7 @@ class Backbone(nn.Module, ABC):
 
 
 class ImageBranch(nn.Module, ABC):
-    """Image-level decoders (paper §III-A): a static decoder for every frame, an object decoder for the
-    reference.
+    """Image-level decoders (paper §III-A): static decoder for every frame, object decoder for the reference.
 
     Built by a factory called as ``factory(in_channels, skip_channels, num_static, num_objects)`` where
     ``num_static`` counts occlusion (last channel) when it is predicted and ``num_objects`` may be 0. Outputs
@@ -86,11 +85,9 @@ class BEVDecoder(nn.Module, ABC):
     """BEV decoder (paper §III-C): the aggregated map on the extended grid -> logits on the target grid.
 
     Built by a factory called as ``factory(in_channels, skip_channels, num_outputs, extended_grid,
-    target_grid)``
-    where ``extended_grid`` is the full-resolution extended :class:`~bevlab.geometry.BEVGrid`.
+    target_grid)`` where ``extended_grid`` is the full-resolution extended :class:`~bevlab.geometry.BEVGrid`.
     ``forward(x, skip)``: ``x`` ``b c gh/8 gw/8`` and ``skip`` ``b cs gh/4 gw/4`` on the extended grid at
-    strides
-    8 and 4 -> ``b k th tw`` logits on the target grid at full resolution.
+    strides 8 and 4 -> ``b k th tw`` logits on the target grid at full resolution.
     """
 
     @abstractmethod

@@ -1,6 +1,6 @@
 """The BEV decoder (paper §III-C, Fig. 3d): residual and vertical residual blocks with CoordConv on the
-extended
-grid, upsampling with the warped stride-4 skip, crop to the target grid, bilinear upsampling, heads."""
+extended grid, upsampling with the warped stride-4 skip, crop to the target grid, bilinear upsampling,
+heads."""
 
 from __future__ import annotations
 
@@ -22,9 +22,8 @@ class ResidualBEVDecoder(BEVDecoder):
     Stride 8 (extended grid): a 1x1 CoordConv stem to ``channels``, then ``blocks`` residual 3x3 blocks with a
     vertical 7x1 residual block between each two. Stride 4: bilinear upsampling, a 1x1 reduction to
     ``up_channels`` (the paper: 128) added to the CoordConv-projected warped skip, one residual and one
-    vertical
-    block. Heads: one 1x1 convolution per output (per-class sigmoid logits, multi-label). The logits are then
-    cropped to the target grid and bilinearly upsampled to its full resolution in one exact step
+    vertical block. Heads: one 1x1 convolution per output (per-class sigmoid logits, multi-label). The logits
+    are then cropped to the target grid and bilinearly upsampled to its full resolution in one exact step
     (:func:`bevlab.geometry.resample_bev`); a 1x1 head commutes with bilinear resampling, so this equals
     upsampling the features first, at a fraction of the cost.
 

@@ -1,9 +1,8 @@
 """``BEVNet``: the pure-torch network of SPEC §3 composed of injected components (no Lightning).
 
 ``forward(batch)`` = :meth:`BEVNet.encode` every frame (backbone, static image decoder: nothing that depends
-on
-the reference) + :meth:`BEVNet.decode` (object decoder on the reference, warps to the reference BEV, temporal
-aggregation, BEV decoder). Streaming caches the encodings of past frames and calls ``decode`` only.
+on the reference) + :meth:`BEVNet.decode` (object decoder on the reference, warps to the reference BEV,
+temporal aggregation, BEV decoder). Streaming caches the encodings of past frames and calls ``decode`` only.
 """
 
 from __future__ import annotations
@@ -80,28 +79,21 @@ class BEVNet(nn.Module):
         backbone: shared image encoder (stride 8 + stride-4 skip).
         grid: the target BEV grid (from the data module).
         num_static: static classes (without occlusion); num_objects: object classes; predict_occlusion: add
-        the
-            occlusion map. The output channels are ``num_static + num_objects (+ 1)`` in that order.
+            the occlusion map. The output channels are ``num_static + num_objects (+ 1)`` in that order.
         image_branch: factory ``(in_channels, skip_channels, num_static (+1), num_objects) -> ImageBranch``,
-        or
-            None for no image-level branch.
+            or None for no image-level branch.
         aggregator: factory ``channels -> TemporalAggregator``; :class:`ReferenceOnly` (the default) encodes
-        the
-            reference frame only.
+            the reference frame only.
         bev_decoder: factory ``(in_channels, skip_channels, num_outputs, extended_grid, target_grid) ->
             BEVDecoder``, or None: then the image-level logits warped to the target grid (and aggregated over
-            the
-            frames) are the prediction (the paper's "Img" rows; needs an image branch).
+            the frames) are the prediction (the paper's "Img" rows; needs an image branch).
         margins: extended-grid margins in metres (left/right, near, far), SPEC default 12 m.
         post_mean: the "Post" baseline: at evaluation run the (single-frame) network with every frame as its
-        own
-            reference, warp the BEV probabilities to the reference and average them over the frames whose FOV
-            holds each cell. Training is unchanged (reference only). Needs ``ReferenceOnly``.
+            own reference, warp the BEV probabilities to the reference and average them over the frames whose
+            FOV holds each cell. Training is unchanged (reference only). Needs ``ReferenceOnly``.
         pose_noise_std: at evaluation, Gaussian noise (metres) on the four ground points defining the warp of
-        every
-            non-reference frame (paper Fig. 4 sweep); 0 disables. ``pose_noise_seed`` makes it repeatable
-            (None:
-            a fresh seed). It does not apply to ``post_mean``.
+            every non-reference frame (paper Fig. 4 sweep); 0 disables. ``pose_noise_seed`` makes it
+            repeatable (None: a fresh seed). It does not apply to ``post_mean``.
     """
 
     def __init__(
@@ -168,8 +160,7 @@ class BEVNet(nn.Module):
         """Per-frame work: ``images`` ``n 3 h w`` (RGB in [0, 1], any size) -> :class:`FrameEncoding`.
 
         Images are resized to the nearest multiple of 8 first (a few pixels), so that feature maps cover the
-        image
-        exactly and the warps stay exact at every stride.
+        image exactly and the warps stay exact at every stride.
         """
         h, w = images.shape[-2:]
         x = resize_to(images, (_pad_to_8(h), _pad_to_8(w)))

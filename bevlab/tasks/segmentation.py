@@ -38,12 +38,11 @@ class BEVSegmentationTask(L.LightningModule):
 
     Args:
         backbone: the shared image encoder (default: the light ``ResNetBackbone()``, resnet18 up to layer2).
-        image_branch: factory of the image-level branch, e.g. ``StaticObjectImageBranch``; None: no image
-        branch.
-        aggregator: factory of the temporal aggregator: ``ReferenceOnly`` (no Temp), ``MaskedMax``,
-        ``MaskedMean``.
+        image_branch: factory of the image-level branch, e.g. ``StaticObjectImageBranch``; None: none.
+        aggregator: factory of the temporal aggregator: ``ReferenceOnly`` (no Temp), ``MaskedMax`` or
+            ``MaskedMean``.
         bev_decoder: factory of the BEV decoder; None: the warped image-level outputs are the prediction
-        ("Img").
+            (the paper's "Img" rows).
         post_mean: the "Post" baseline (see :class:`~bevlab.models.BEVNet`).
         class_names: output channel order (static, objects, then ``occlusion`` when predicted); with ``grid``,
             ``static_classes`` and ``object_classes`` linked from the data module by the CLI.
@@ -53,10 +52,10 @@ class BEVSegmentationTask(L.LightningModule):
         focal_gamma: focal-loss gamma (the paper: 2).
         occluded_weight: loss weight of occluded cells (default 0.1; 1.0 = the FOV setting).
         loss_weights: weight of every loss term (default: the authors' 1 / 2 / 20 / 0.002).
-        thresholds: probability threshold(s) for the IoU: one value, a list in class order or ``{class:
-        value}``.
-        eval_pose_noise_std: pose noise (metres) on the warps of non-reference frames at
-        validation/test/predict.
+        thresholds: probability threshold(s) for the IoU: one value, a list in class order or
+            ``{class: value}``.
+        eval_pose_noise_std: pose noise (metres) on the warps of non-reference frames at validation, test
+            and predict.
         optimizer / lr_scheduler: injected by LightningCLI (``OptimizerCallable`` / ``LRSchedulerCallable``).
         monitor: the logged metric a scheduler such as ReduceLROnPlateau follows.
         val_images: how many validation samples to draw each epoch (TensorBoard, else PNG under the log dir).

@@ -77,8 +77,7 @@ def confusion_map(
     region: np.ndarray | torch.Tensor | None = None,
 ) -> np.ndarray:
     """One class: true positives green, false negatives blue, false positives red, true negatives dark grey
-    and
-    cells outside ``region`` black (the paper's figures)."""
+    and cells outside ``region`` black (the paper's figures)."""
     p, t = _np(pred).astype(bool), _np(truth).astype(bool)
     out = np.empty((*p.shape, 3), dtype=np.uint8)
     out[:] = TN_COLOUR

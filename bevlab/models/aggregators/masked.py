@@ -2,8 +2,7 @@
 
 All take ``x`` ``b t c gh gw`` (warped features, any sign) and ``mask`` ``b t 1 gh gw`` (bool FOV masks) and
 return ``b c gh gw``; a cell that no frame sees gets 0. ``channels`` (the factory argument) is accepted for
-the
-interface and unused.
+the interface and unused.
 """
 
 from __future__ import annotations
@@ -23,8 +22,7 @@ def _check(x: torch.Tensor, mask: torch.Tensor, who: str) -> torch.Tensor:
 
 class ReferenceOnly(TemporalAggregator):
     """No temporal aggregation (the paper's rows without "Temp"): the network encodes the reference frame
-    only,
-    so no ego poses are needed. ``forward`` receives that single frame and masks it by its FOV."""
+    only, so no ego poses are needed. ``forward`` receives that single frame and masks it by its FOV."""
 
     reference_only = True
 

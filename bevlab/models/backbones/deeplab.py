@@ -34,8 +34,7 @@ class _ASPP(ASPP):
 
 class DeepLabV3PlusResNet50(_ResNetBase):
     """ResNet-50 dilated to output stride 8, ASPP (256 channels at stride 8) and DeepLabV3+'s projected
-    stride-4
-    low-level features as the skip.
+    stride-4 low-level features as the skip.
 
     Args:
         out_channels: ASPP channels (the paper: 256).
@@ -43,12 +42,10 @@ class DeepLabV3PlusResNet50(_ResNetBase):
         atrous_rates: ASPP rates (12, 24, 36 at output stride 8, as torchvision's DeepLabV3).
         weights: None (random), a local state-dict file (of this backbone, of a torchvision ResNet-50 or of a
             torchvision DeepLabV3-ResNet50) or a torchvision weight name: ``ResNet50_Weights.IMAGENET1K_V2``
-            (trunk
-            only) or ``DeepLabV3_ResNet50_Weights.COCO_WITH_VOC_LABELS_V1`` (trunk and ASPP).
+            (trunk only) or ``DeepLabV3_ResNet50_Weights.COCO_WITH_VOC_LABELS_V1`` (trunk and ASPP).
         frozen_stages: 0 trains everything; ``k`` freezes the stem (1) and ``layer1..layer{k-1}``.
         freeze_bn: keep the BatchNorm layers frozen (default True, as the authors did: a batch holds the
-        frames
-            of one or two clips, too few and too alike for batch statistics).
+            frames of one or two clips, too few and too alike for batch statistics).
     """
 
     def __init__(

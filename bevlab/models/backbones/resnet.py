@@ -90,8 +90,8 @@ class _ResNetBase(Backbone):
         ]
         for group in groups[:frozen_stages]:
             freeze(group)
-        if freeze_bn:
-            freeze_batchnorm(self)
+        if freeze_bn:  # the trunk's (pretrained) BatchNorm; new layers (projections, ASPP) train theirs
+            freeze_batchnorm(self.trunk)
 
     def _trunk(self, images: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         t = self.trunk
@@ -123,10 +123,10 @@ class ResNetBackbone(_ResNetBase):
         out_channels: 1x1 conv + BN + ReLU projection of the stride-8 features (None: the trunk's own).
         skip_channels: the same for the stride-4 ``layer1`` skip (None: the trunk's own).
         weights: None (random init), a local state-dict file (of this backbone or of a torchvision ResNet) or
-        a
-            torchvision weight name such as ``ResNet18_Weights.IMAGENET1K_V1``.
+            a torchvision weight name such as ``ResNet18_Weights.IMAGENET1K_V1``.
         frozen_stages: 0 trains everything; ``k`` freezes the stem (1) and ``layer1..layer{k-1}``.
-        freeze_bn: keep every BatchNorm layer of the trunk frozen (statistics and affine parameters).
+        freeze_bn: keep every BatchNorm layer of the trunk frozen (statistics and affine parameters); meant
+            for pretrained weights (with random init a frozen BatchNorm stays the identity).
     """
 
     def __init__(

@@ -56,8 +56,7 @@ def load_into(
     """Load ``state`` into ``module`` after renaming each key with ``translate`` (None drops the key).
 
     A state dict saved from ``module`` itself loads unchanged. Every parameter or buffer of ``module`` whose
-    name
-    starts with one of ``required_prefixes`` must be provided; anything else the file holds is reported.
+    name starts with one of ``required_prefixes`` must be provided; anything else the file holds is reported.
     """
     own = module.state_dict()
     if set(state) <= set(own) and any(k.startswith(required_prefixes) for k in state):

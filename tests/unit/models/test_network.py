@@ -39,6 +39,9 @@ ROWS = {  # ablation rows of SPEC §3: image branch, aggregator, BEV decoder, po
 }
 
 
+DECODER = functools.partial(ResidualBEVDecoder, channels=16, blocks=2, up_channels=8)
+
+
 def tiny_net(
     row: str = "img_bev_temp",
     grid: BEVGrid = GRID,
@@ -56,9 +59,7 @@ def tiny_net(
         predict_occlusion=occlusion,
         image_branch=functools.partial(StaticObjectImageBranch, channels=8) if image else None,
         aggregator=agg,
-        bev_decoder=functools.partial(ResidualBEVDecoder, channels=16, blocks=2, up_channels=8)
-        if decoder
-        else None,
+        bev_decoder=DECODER if decoder else None,
         margins=(2.0, 2.0, 2.0),
         post_mean=post,
         **kwargs,
@@ -182,8 +183,7 @@ def test_post_mean_of_identical_frames_is_the_single_frame_prediction():
 
 def test_post_mean_warps_every_frame_to_the_reference(monkeypatch):
     """Each frame 'predicts' the world X coordinate of its own cells: warped to the reference and averaged,
-    the
-    result must be the world X of the reference's cells (wrong warps, directions or masks break this)."""
+    the result must be the world X of the reference's cells (wrong warps, directions or masks break this)."""
     net = tiny_net("post_mean").eval()
     batch = random_clip(1, 3, (40, 64), GRID, names(), ref_index=1, seed=8)
     world_from_cam = batch["world_from_cam"][0]  # t 4 4
