@@ -1,11 +1,13 @@
 # The user's example: BEV decoder + temporal aggregation, no image branch (the paper's "BEV+Temp" row) at the
-# quickstart's light CPU size, as one complete config:
+# quickstart's light CPU size and data, as one complete config:
 #   bevlab fit --config configs/ablate_bev_temp.yaml
 # The same row on another setup is the overlay configs/ablations/components/bev_temp.yaml, e.g.
 #   bevlab fit --config configs/paper_static.yaml --config configs/ablations/components/bev_temp.yaml
 seed_everything: 0
 trainer:
   max_epochs: 8
+  max_time: "00:00:09:00"
+  num_sanity_val_steps: 0
   log_every_n_steps: 10
   callbacks:
     - class_path: lightning.pytorch.callbacks.ModelCheckpoint
@@ -15,6 +17,21 @@ trainer:
         save_last: true
         filename: "epoch{epoch:03d}-miou{val/iou_mean:.4f}"
         auto_insert_metric_name: false
+data:
+  class_path: bevlab.data.nuscenes.NuScenesDataModule
+  init_args:
+    dataroot: data/synthetic      # the built-in synthetic world (made on first use)
+    version: v1.0-synth
+    image_size: [96, 176]
+    train_num_frames: 3
+    train_ref_index: 1
+    train_gap: [1, 2]
+    eval_num_frames: 3
+    eval_ref_index: 1
+    eval_gap: [2, 2]
+    classes: static               # 6 static classes + occlusion
+    batch_size: 4
+    num_workers: 0
 model:
   class_path: bevlab.tasks.BEVSegmentationTask
   init_args:

@@ -216,9 +216,8 @@ class BEVNet(nn.Module):
                 [self.aggregator4(skip4, mask4.unflatten(0, (b, t))), skip4[bi, ref_index]], dim=1
             )
             bev = self.bev_decoder(torch.cat(fused, dim=1), skip)  # b K gh gw
-        static = None if encoding.static is None else encoding.static
         frames = torch.arange(t, device=bi.device).expand(b, t)
-        return BEVNetOutput(bev, static, objects, frames)
+        return BEVNetOutput(bev, encoding.static, objects, frames)
 
     def _image_prediction(
         self,

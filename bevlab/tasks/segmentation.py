@@ -224,12 +224,16 @@ class BEVSegmentationTask(L.LightningModule):
         self._panels = []
 
     def _split_name(self, stage: str) -> str:
+        """``val`` / ``test`` and what the data module says about it (its class, split and version)."""
         dm = getattr(self._trainer, "datamodule", None) if self._trainer is not None else None
-        for attr in (f"{stage}_split", "split"):
+        if dm is None:
+            return stage
+        details = [type(dm).__name__]
+        for attr in (f"{stage}_split", "split", "version"):
             value = getattr(dm, attr, None)
             if isinstance(value, str):
-                return f"{stage} ({attr}={value})"
-        return stage
+                details.append(f"{attr}={value}")
+        return f"{stage} ({', '.join(details)})"
 
     def _skip_images(self) -> bool:
         t = self._trainer

@@ -65,7 +65,7 @@ def test_fit_and_validate_print_the_table_and_save_pictures(dm, tmp_path, capsys
     t = trainer(tmp_path)
     t.fit(task, dm)
     out = " ".join(capsys.readouterr().out.split())
-    assert "BEV IoU [%], split 'val'" in out and "6 classes" in out
+    assert "BEV IoU [%], split 'val (WarpedWorldDataModule)'" in out and "6 classes" in out
     assert "no ground truth (left out of the means): occlusion" in out  # the flat world occludes nothing
     pictures = sorted((tmp_path / "val_images").glob("*.png"))
     assert [p.name for p in pictures] == ["epoch000_0.png", "epoch000_1.png"]  # 2 val clips < 3 asked for
@@ -83,7 +83,7 @@ def test_fit_and_validate_print_the_table_and_save_pictures(dm, tmp_path, capsys
     ):
         assert key in metrics, key
     t.test(task, dm)
-    assert "split 'test'" in " ".join(capsys.readouterr().out.split())
+    assert "split 'test (WarpedWorldDataModule)'" in " ".join(capsys.readouterr().out.split())
     assert "test/iou/walkway" in t.callback_metrics
 
 
