@@ -11,44 +11,77 @@ import torch
 import yaml
 
 from bevlab.cli.lightning import run_lightning_cli
+from bevlab.data.protocol import STATIC_CLASSES
 
 REPO = Path(__file__).resolve().parents[2]
 CONFIGS = REPO / "configs"
 ALL = sorted(p.relative_to(CONFIGS).as_posix() for p in CONFIGS.rglob("*.yaml"))
 
-TINY_DATA = {
-    "data": {
-        "class_path": "bevlab.testing.WarpedWorldDataModule",
-        "init_args": {
-            "train_clips": 2,
-            "val_clips": 1,
-            "frames": 3,
-            "image_size": [40, 64],
-            "batch_size": 1,
-            "grid": {"x_min": -8.0, "x_max": 8.0, "z_min": 1.0, "z_max": 17.0, "resolution": 0.5},
-            "static_classes": ["drivable_area", "walkway"],
-            "object_classes": ["car"],
-            "predict_occlusion": True,
-        },
-    },
-}
-FAST = {
-    "trainer": {
-        "fast_dev_run": True,
-        "logger": False,
-        "enable_progress_bar": False,
-        "enable_model_summary": False,
-        "callbacks": [],
+SCENES = ["scene-0001", "scene-0002"]
+
+
+@pytest.fixture(scope="session")
+def tiny_nuscenes(tmp_path_factory) -> dict:
+    """A tiny dataset in nuScenes layout with prepared labels, and the data overlay that points at it."""
+    import shapely
+
+    from bevlab.data.labels.nuscenes import prepare_nuscenes
+    from tests.nuscenes_builder import Box, Frame, Scene, write_dataset
+
+    root = tmp_path_factory.mktemp("tiny") / "nuscenes"
+    road = shapely.box(-10, -4, 200, 4)  # along world x, where the ego drives
+    layers = {
+        "drivable_area": [road],
+        "road_segment": [road],
+        "lane": [shapely.box(-10, -4, 200, 0)],
+        "walkway": [shapely.box(-10, 4, 200, 6.5), shapely.box(-10, -6.5, 200, -4)],
+        "ped_crossing": [shapely.box(25, -4, 28, 4)],
+        "carpark_area": [shapely.box(10, 7, 30, 20)],
     }
-}  # (parsed, then dropped: no checkpoint)
+    frames = [Frame((4.0 * i, -2.0), 0.0, [Box((18 + i, 2, 0.8), (1.8, 4.5, 1.6), 0.0)]) for i in range(5)]
+    write_dataset(
+        root, [Scene(n, frames) for n in SCENES], {"singapore-onenorth": layers}, image_hw=(90, 160)
+    )
+    prepare_nuscenes(root, "v1.0-mini", root.parent / "nuscenes-labels" / "v1.0-mini", progress=False)
+    data = {
+        "class_path": "bevlab.data.nuscenes.NuScenesDataModule",
+        "init_args": {
+            "dataroot": str(root),
+            "version": "v1.0-mini",
+            "train_scenes": SCENES[:1],
+            "val_scenes": SCENES[1:],
+            "image_size": [48, 88],
+            "batch_size": 1,
+            "num_workers": 0,
+            "pin_memory": False,
+        },
+    }
+    return {"data": data}
+
+
+CPU = {
+    "accelerator": "cpu",
+    "devices": 1,
+    "precision": "32-true",
+    "logger": False,
+    "enable_progress_bar": False,
+    "enable_model_summary": False,
+}
+FAST = {"trainer": {**CPU, "fast_dev_run": True, "callbacks": []}}  # the callbacks were parsed; no files
+
+
+DATA = "<the tiny data>"
 
 
 def composition(name: str) -> list[str]:
-    """The configs a user would combine with ``name``, in order (a complete config stands alone)."""
+    """The configs a user would combine with ``name``, in order (a complete config stands alone). The tiny data
+    goes where ``DATA`` stands, else after them (``data/*.yaml`` run with their own tiny sizes)."""
     if name == "base.yaml":
         return ["base.yaml", "model/light.yaml"]
     if name.startswith(("model/", "data/")):
         return ["base.yaml", "model/light.yaml", name] if name.startswith("data/") else ["base.yaml", name]
+    if name.startswith("ablations/setting/"):  # an overlay of the data module's options
+        return ["base.yaml", "model/light.yaml", DATA, name]
     if name.startswith("ablations/"):
         return ["base.yaml", "model/light.yaml", name]
     if "/" not in name:  # quickstart.yaml, paper_*.yaml, ablate_*.yaml: complete runs
@@ -62,15 +95,15 @@ def _write(tmp_path: Path, name: str, content: dict) -> str:
     return str(path)
 
 
-def _args(tmp_path: Path, name: str) -> list[str]:
+def _args(tmp_path: Path, name: str, data: dict, fast: dict = FAST) -> list[str]:
+    files = composition(name)
+    if DATA not in files and not name.startswith("data/"):
+        files.append(DATA)
     args = ["fit"]
-    for c in composition(name):
-        args += ["--config", str(CONFIGS / c)]
-    # small data last (the data configs themselves are checked with their own tiny sizes below)
-    if not name.startswith("data/"):
-        args += ["--config", _write(tmp_path, "tiny_data.yaml", TINY_DATA)]
-    args += ["--config", _write(tmp_path, "fast.yaml", FAST), "--trainer.default_root_dir", str(tmp_path)]
-    return args
+    for c in files:
+        args += ["--config", _write(tmp_path, "tiny_data.yaml", data) if c == DATA else str(CONFIGS / c)]
+    args += ["--config", _write(tmp_path, "fast.yaml", fast), "--trainer.default_root_dir", str(tmp_path)]
+    return [*args, "--model.init_args.backbone.init_args.weights", "null"]  # nothing downloads in tests
 
 
 def test_the_config_list_is_complete():
@@ -94,36 +127,27 @@ def test_the_config_list_is_complete():
 
 
 @pytest.mark.parametrize("name", ALL)
-def test_every_config_runs_one_training_step(name, tmp_path, capsys):
+def test_every_config_runs_one_training_step(name, tmp_path, capsys, tiny_nuscenes):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        cli = run_lightning_cli(_args(tmp_path, name))
+        cli = run_lightning_cli(_args(tmp_path, name, tiny_nuscenes))
     assert cli.trainer.global_step == 1
     assert "BEV IoU [%]" in capsys.readouterr().out
 
 
-def test_a_cli_checkpoint_loads_with_the_default_weights_only(tmp_path):
+def test_a_cli_checkpoint_loads_with_the_default_weights_only(tmp_path, tiny_nuscenes):
     """Under LightningCLI the hyperparameters are plain config values: load_from_checkpoint rebuilds the
     model."""
     from bevlab.tasks import BEVSegmentationTask
 
-    args = _args(tmp_path, "ablations/components/img_bev_temp.yaml")
-    fast = {
-        "trainer": {
-            "max_steps": 1,
-            "limit_val_batches": 1,
-            "logger": False,
-            "enable_progress_bar": False,
-            "enable_model_summary": False,
-        }
-    }
-    args[args.index(str(tmp_path / "fast.yaml"))] = _write(tmp_path, "steps.yaml", fast)
+    steps = {"trainer": {**CPU, "max_steps": 1, "limit_val_batches": 1}}
+    args = _args(tmp_path, "ablations/components/img_bev_temp.yaml", tiny_nuscenes, steps)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         cli = run_lightning_cli(args)
     ckpt = next((tmp_path / "checkpoints").glob("last.ckpt"))
     restored = BEVSegmentationTask.load_from_checkpoint(ckpt)  # weights_only default (True on torch >= 2.6)
-    assert restored.class_names == ("drivable_area", "walkway", "car", "occlusion")
+    assert restored.class_names == cli.datamodule.class_names == (*STATIC_CLASSES, "occlusion")
     assert restored.hparams["class_frequencies"] == cli.model.hparams["class_frequencies"]
     batch = next(iter(cli.datamodule.val_dataloader()))
     cli.model.eval(), restored.eval()

@@ -3,14 +3,13 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from pathlib import Path
 
 import torch
 import torch.nn.functional as F
 from torchvision.models.segmentation.deeplabv3 import ASPP
 
 from bevlab.models.backbones.resnet import _ResNetBase, resnet_trunk
-from bevlab.models.backbones.weights import load_into, read_state_dict
+from bevlab.models.backbones.weights import load_into, no_weights, read_state_dict
 from bevlab.models.base import BackboneOutput
 from bevlab.models.layers import conv_bn_relu
 
@@ -53,7 +52,7 @@ class DeepLabV3PlusResNet50(_ResNetBase):
         out_channels: int = 256,
         skip_channels: int = 48,
         atrous_rates: Sequence[int] = (12, 24, 36),
-        weights: str | Path | None = None,
+        weights: str | None = None,
         frozen_stages: int = 0,
         freeze_bn: bool = True,
     ) -> None:
@@ -64,7 +63,7 @@ class DeepLabV3PlusResNet50(_ResNetBase):
         self.project_skip = conv_bn_relu(channels[0], skip_channels, 1)
         self.out_channels = out_channels
         self.skip_channels = skip_channels
-        if weights is not None:
+        if not no_weights(weights):
             state, source = read_state_dict(weights)
             load_into(self, state, source, self._translate, ("trunk.",))
         self._init_common(frozen_stages, freeze_bn)

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import torch
 import torchvision
 from torch import nn
@@ -14,6 +12,7 @@ from bevlab.models.backbones.weights import (
     freeze_batchnorm,
     keep_frozen_bn,
     load_into,
+    no_weights,
     read_state_dict,
 )
 from bevlab.models.base import Backbone, BackboneOutput
@@ -135,7 +134,7 @@ class ResNetBackbone(_ResNetBase):
         stages: int = 2,
         out_channels: int | None = 64,
         skip_channels: int | None = None,
-        weights: str | Path | None = None,
+        weights: str | None = None,
         frozen_stages: int = 0,
         freeze_bn: bool = False,
     ) -> None:
@@ -146,7 +145,7 @@ class ResNetBackbone(_ResNetBase):
         self.project_skip = conv_bn_relu(channels[0], skip_channels, 1) if skip_channels else nn.Identity()
         self.out_channels = out_channels or channels[-1]
         self.skip_channels = skip_channels or channels[0]
-        if weights is not None:
+        if not no_weights(weights):
             state, source = read_state_dict(weights)
             load_into(self, state, source, self._translate_torchvision, ("trunk.",))
         self._init_common(frozen_stages, freeze_bn)

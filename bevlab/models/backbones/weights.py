@@ -19,6 +19,17 @@ log = logging.getLogger("bevlab.models")
 StateDict = Mapping[str, torch.Tensor]
 
 
+NO_WEIGHTS = ("", "none", "null")
+"""Strings that mean "no weights": jsonargparse 4.54 turns a command-line ``null`` for an init arg of a
+component nested in the model (``--model.init_args.backbone.init_args.weights null``) into the string
+'None'."""
+
+
+def no_weights(weights: str | Path | None) -> bool:
+    """True when ``weights`` asks for random initialisation."""
+    return weights is None or (isinstance(weights, str) and weights.strip().lower() in NO_WEIGHTS)
+
+
 def read_state_dict(weights: str | Path) -> tuple[dict[str, torch.Tensor], str]:
     """The state dict named by ``weights`` (local file or torchvision weight name) and a description."""
     path = Path(weights).expanduser()

@@ -36,6 +36,14 @@ def test_deeplab_shapes_and_single_image_training():
     assert net.aspp.convs[-1][1].weight.grad is not None
 
 
+def test_null_strings_mean_random_init():
+    torch.manual_seed(0)
+    a = ResNetBackbone(weights="None")
+    torch.manual_seed(0)
+    b = ResNetBackbone(weights=None)
+    assert torch.equal(a.trunk.conv1.weight, b.trunk.conv1.weight)
+
+
 def test_unknown_names_are_clear_errors():
     with pytest.raises(ValueError, match="unknown name 'resnet7'"):
         ResNetBackbone("resnet7")
