@@ -74,8 +74,8 @@ DATA = "<the tiny data>"
 
 
 def composition(name: str) -> list[str]:
-    """The configs a user would combine with ``name``, in order (a complete config stands alone). The tiny data
-    goes where ``DATA`` stands, else after them (``data/*.yaml`` run with their own tiny sizes)."""
+    """The configs a user would combine with ``name``, in order (a complete config stands alone). The tiny
+    data goes where ``DATA`` stands, else after them (``data/*.yaml`` run with their own tiny sizes)."""
     if name == "base.yaml":
         return ["base.yaml", "model/light.yaml"]
     if name.startswith(("model/", "data/")):
