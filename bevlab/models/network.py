@@ -24,8 +24,10 @@ from bevlab.geometry import (
     warp_bev_to_bev,
     warp_image_to_bev,
 )
-from bevlab.models.aggregators import ReferenceOnly
+from bevlab.models.aggregators import MaskedMax
 from bevlab.models.base import Backbone, BEVDecoder, ImageBranch, TemporalAggregator
+from bevlab.models.bev_decoder import ResidualBEVDecoder
+from bevlab.models.image_branch import StaticObjectImageBranch
 from bevlab.models.layers import resize_to
 
 OUTSIDE_LOGIT = -20.0
@@ -73,7 +75,7 @@ def _pad_to_8(n: int) -> int:
 
 
 class BEVNet(nn.Module):
-    """The network of SPEC §3 / the paper, every part injected.
+    """The network of SPEC §3 / the paper, every part injected (the defaults are the full method).
 
     Args:
         backbone: shared image encoder (stride 8 + stride-4 skip).
@@ -82,8 +84,8 @@ class BEVNet(nn.Module):
             the occlusion map. The output channels are ``num_static + num_objects (+ 1)`` in that order.
         image_branch: factory ``(in_channels, skip_channels, num_static (+1), num_objects) -> ImageBranch``,
             or None for no image-level branch.
-        aggregator: factory ``channels -> TemporalAggregator``; :class:`ReferenceOnly` (the default) encodes
-            the reference frame only.
+        aggregator: factory ``channels -> TemporalAggregator``; :class:`ReferenceOnly` encodes the reference
+            frame only (no Temp).
         bev_decoder: factory ``(in_channels, skip_channels, num_outputs, extended_grid, target_grid) ->
             BEVDecoder``, or None: then the image-level logits warped to the target grid (and aggregated over
             the frames) are the prediction (the paper's "Img" rows; needs an image branch).
@@ -103,9 +105,9 @@ class BEVNet(nn.Module):
         num_static: int,
         num_objects: int = 0,
         predict_occlusion: bool = True,
-        image_branch: ImageBranchFactory | None = None,
-        aggregator: AggregatorFactory = ReferenceOnly,
-        bev_decoder: BEVDecoderFactory | None = None,
+        image_branch: ImageBranchFactory | None = StaticObjectImageBranch,
+        aggregator: AggregatorFactory = MaskedMax,
+        bev_decoder: BEVDecoderFactory | None = ResidualBEVDecoder,
         margins: tuple[float, float, float] = (12.0, 12.0, 12.0),
         post_mean: bool = False,
         pose_noise_std: float = 0.0,

@@ -22,10 +22,11 @@ from bevlab.data.protocol import OCCLUSION
 from bevlab.geometry import BEVGrid
 from bevlab.losses import BEVSegmentationLoss, LossWeights, alpha_from_frequencies
 from bevlab.metrics import BEVIoU, class_thresholds, iou_table
-from bevlab.models.aggregators import ReferenceOnly
+from bevlab.models.aggregators import MaskedMax
 from bevlab.models.backbones import ResNetBackbone
 from bevlab.models.base import Backbone, BEVDecoder, ImageBranch, TemporalAggregator
 from bevlab.models.bev_decoder import ResidualBEVDecoder
+from bevlab.models.image_branch import StaticObjectImageBranch
 from bevlab.models.network import BEVNet, BEVNetOutput
 from bevlab.viz import prediction_panel, save_png
 
@@ -38,11 +39,11 @@ class BEVSegmentationTask(L.LightningModule):
 
     Args:
         backbone: the shared image encoder (default: the light ``ResNetBackbone()``, resnet18 up to layer2).
-        image_branch: factory of the image-level branch, e.g. ``StaticObjectImageBranch``; None: none.
-        aggregator: factory of the temporal aggregator: ``ReferenceOnly`` (no Temp), ``MaskedMax`` or
-            ``MaskedMean``.
-        bev_decoder: factory of the BEV decoder; None: the warped image-level outputs are the prediction
-            (the paper's "Img" rows).
+        image_branch: factory of the image-level branch (default ``StaticObjectImageBranch``); None: none.
+        aggregator: factory of the temporal aggregator: ``ReferenceOnly`` (no Temp), ``MaskedMax`` (default)
+            or ``MaskedMean``.
+        bev_decoder: factory of the BEV decoder (default ``ResidualBEVDecoder``); None: the warped image-level
+            outputs are the prediction (the paper's "Img" rows).
         post_mean: the "Post" baseline (see :class:`~bevlab.models.BEVNet`).
         class_names: output channel order (static, objects, then ``occlusion`` when predicted); with ``grid``,
             ``static_classes`` and ``object_classes`` linked from the data module by the CLI.
@@ -64,8 +65,8 @@ class BEVSegmentationTask(L.LightningModule):
     def __init__(
         self,
         backbone: Backbone | None = None,
-        image_branch: Callable[[int, int, int, int], ImageBranch] | None = None,
-        aggregator: Callable[[int], TemporalAggregator] = ReferenceOnly,
+        image_branch: Callable[[int, int, int, int], ImageBranch] | None = StaticObjectImageBranch,
+        aggregator: Callable[[int], TemporalAggregator] = MaskedMax,
         bev_decoder: Callable[[int, int, int, BEVGrid, BEVGrid], BEVDecoder] | None = ResidualBEVDecoder,
         post_mean: bool = False,
         class_names: Sequence[str] = (),
