@@ -1,12 +1,12 @@
 # Quickstart: the full method (image branch + temporal aggregation + BEV decoder) at a light CPU size, trained on
 # the built-in synthetic world (generated with its labels into data/synthetic on first use).
 #   bevlab fit --config configs/quickstart.yaml
-# Trains in under 10 minutes on 2 CPU cores and prints the per-class IoU table (visible and FOV settings) after
+# Trains in under 10 minutes on 2 CPU cores (first use included) and prints the per-class IoU table (visible and FOV settings) after
 # every validation. Drawings of validation samples go to runs/quickstart/version_*/ (TensorBoard).
 seed_everything: 0
 trainer:
-  max_epochs: 8
-  max_time: "00:00:09:00"   # a guard for slow or busy machines: training stops after 9 minutes
+  max_epochs: 6
+  max_time: "00:00:08:30"   # a guard for slow or busy machines (first use also generates the data, ~1.5 min)
   log_every_n_steps: 20
   num_sanity_val_steps: 0
   logger:
