@@ -1,8 +1,8 @@
 # Quickstart: the full method (image branch + temporal aggregation + BEV decoder) at a light CPU size, trained on
 # the built-in synthetic world (generated with its labels into data/synthetic on first use).
 #   bevlab fit --config configs/quickstart.yaml
-# Trains in under 10 minutes on 2 CPU cores (first use included) and prints the per-class IoU table (visible and FOV settings) after
-# every validation. Drawings of validation samples go to runs/quickstart/version_*/ (TensorBoard).
+# Trains in under 10 minutes on 2 CPU cores (first use included) and prints the per-class IoU table (visible and
+# FOV settings) after every validation. Drawings of validation samples go to runs/quickstart/ (TensorBoard).
 seed_everything: 0
 trainer:
   max_epochs: 6
