@@ -3,9 +3,8 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 
-import torch
 from rich.table import Table
 
 from bevlab.metrics.iou import MEAN_GROUPS, BEVIoU
@@ -54,8 +53,3 @@ def iou_table(metrics: Sequence[BEVIoU], split: str, title: str = "BEV IoU [%]")
     table.caption = "; ".join(notes)
     table.caption_justify = "left"
     return table
-
-
-def results_dict(metric: BEVIoU) -> Mapping[str, float]:
-    """``compute()`` as plain floats."""
-    return {k: float(v) if isinstance(v, torch.Tensor) else v for k, v in metric.compute().items()}
