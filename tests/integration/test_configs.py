@@ -1,0 +1,155 @@
+"""Every config in configs/ parses and runs one training step (fast_dev_run) on tiny data; CLI checkpoints
+load."""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+
+import pytest
+import torch
+import yaml
+
+from bevlab.cli.lightning import run_lightning_cli
+from bevlab.data.protocol import STATIC_CLASSES
+
+REPO = Path(__file__).resolve().parents[2]
+CONFIGS = REPO / "configs"
+ALL = sorted(p.relative_to(CONFIGS).as_posix() for p in CONFIGS.rglob("*.yaml"))
+
+SCENES = ["scene-0001", "scene-0002"]
+
+
+def _builder_dataset(root: Path) -> tuple[str, dict]:
+    """A hand-built two-scene dataset in nuScenes layout (tests/nuscenes_builder.py)."""
+    import shapely
+
+    from tests.nuscenes_builder import Box, Frame, Scene, write_dataset
+
+    road = shapely.box(-10, -4, 200, 4)  # along world x, where the ego drives
+    layers = {
+        "drivable_area": [road], "road_segment": [road], "lane": [shapely.box(-10, -4, 200, 0)],
+        "walkway": [shapely.box(-10, 4, 200, 6.5), shapely.box(-10, -6.5, 200, -4)],
+        "ped_crossing": [shapely.box(25, -4, 28, 4)], "carpark_area": [shapely.box(10, 7, 30, 20)],
+    }
+    car = [Box((20, 2, 0.8), (1.8, 4.5, 1.6), 0.0)]
+    frames = [Frame((4.0 * i, -2.0), 0.0, car) for i in range(5)]
+    maps = {"singapore-onenorth": layers}
+    write_dataset(root, [Scene(n, frames) for n in SCENES], maps, image_hw=(90, 160))
+    return "v1.0-mini", {"train_scenes": SCENES[:1], "val_scenes": SCENES[1:]}
+
+
+@pytest.fixture(scope="session")
+def tiny_nuscenes(tmp_path_factory) -> dict:
+    """The synthetic world's ``tiny`` preset (2 scenes x 4 keyframes; a hand-built dataset in nuScenes layout
+    where ``bevlab.data.synth`` is not installed) with prepared labels, and the data overlay that uses it."""
+    from bevlab.data.labels.nuscenes import prepare_nuscenes
+
+    root = tmp_path_factory.mktemp("tiny") / "nuscenes"
+    try:
+        from bevlab.data.synth import generate
+    except ImportError:
+        version, split = _builder_dataset(root)
+    else:
+        generate(root, "nuscenes", preset="tiny", scenes=2, samples_per_scene=4, seed=0, progress=False)
+        version, split = "v1.0-synth", {"split": "synthetic"}
+    prepare_nuscenes(root, version, root.parent / "nuscenes-labels" / version, progress=False)
+    init_args = {"dataroot": str(root), "version": version, "image_size": [48, 88], "batch_size": 1,
+                 "num_workers": 0, "pin_memory": False, **split}
+    return {"data": {"class_path": "bevlab.data.nuscenes.NuScenesDataModule", "init_args": init_args}}
+
+
+CPU = {
+    "accelerator": "cpu",
+    "devices": 1,
+    "precision": "32-true",
+    "logger": False,
+    "enable_progress_bar": False,
+    "enable_model_summary": False,
+}
+FAST = {"trainer": {**CPU, "fast_dev_run": True, "callbacks": []}}  # the callbacks were parsed; no files
+
+
+DATA = "<the tiny data>"
+
+
+def composition(name: str) -> list[str]:
+    """The configs a user would combine with ``name``, in order (a complete config stands alone). The tiny
+    data goes where ``DATA`` stands, else after them (``data/*.yaml`` run with their own tiny sizes)."""
+    if name == "base.yaml":
+        return ["base.yaml", "model/light.yaml"]
+    if name.startswith(("model/", "data/")):
+        return ["base.yaml", "model/light.yaml", name] if name.startswith("data/") else ["base.yaml", name]
+    if name.startswith("ablations/setting/"):  # an overlay of the data module's options
+        return ["base.yaml", "model/light.yaml", DATA, name]
+    if name.startswith("ablations/"):
+        return ["base.yaml", "model/light.yaml", name]
+    if "/" not in name:  # quickstart.yaml, paper_*.yaml, ablate_*.yaml: complete runs
+        return [name]
+    raise AssertionError(f"tests/integration/test_configs.py does not know how to compose {name}; add a rule")
+
+
+def _write(tmp_path: Path, name: str, content: dict) -> str:
+    path = tmp_path / name
+    path.write_text(yaml.safe_dump(content))
+    return str(path)
+
+
+def _args(tmp_path: Path, name: str, data: dict, fast: dict = FAST) -> list[str]:
+    files = composition(name)
+    if DATA not in files and not name.startswith("data/"):
+        files.append(DATA)
+    args = ["fit"]
+    for c in files:
+        args += ["--config", _write(tmp_path, "tiny_data.yaml", data) if c == DATA else str(CONFIGS / c)]
+    args += ["--config", _write(tmp_path, "fast.yaml", fast), "--trainer.default_root_dir", str(tmp_path)]
+    return [*args, "--model.init_args.backbone.init_args.weights", "null"]  # nothing downloads in tests
+
+
+def test_the_config_list_is_complete():
+    for required in (
+        "base.yaml",
+        "quickstart.yaml",
+        "ablate_bev_temp.yaml",
+        "model/light.yaml",
+        "model/deeplab.yaml",
+        "model/resnet50.yaml",
+        "ablations/components/img.yaml",
+        "ablations/components/bev.yaml",
+        "ablations/components/img_temp.yaml",
+        "ablations/components/img_bev.yaml",
+        "ablations/components/bev_temp.yaml",
+        "ablations/components/img_bev_temp.yaml",
+        "ablations/components/img_bev_temp_resnet.yaml",
+        "ablations/components/post_mean.yaml",
+    ):
+        assert required in ALL, required
+
+
+@pytest.mark.parametrize("name", ALL)
+def test_every_config_runs_one_training_step(name, tmp_path, capsys, tiny_nuscenes):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        cli = run_lightning_cli(_args(tmp_path, name, tiny_nuscenes))
+    assert cli.trainer.global_step == 1
+    assert "BEV IoU [%]" in capsys.readouterr().out
+
+
+def test_a_cli_checkpoint_loads_with_the_default_weights_only(tmp_path, tiny_nuscenes):
+    """Under LightningCLI the hyperparameters are plain config values: load_from_checkpoint rebuilds the
+    model."""
+    from bevlab.tasks import BEVSegmentationTask
+
+    steps = {"trainer": {**CPU, "max_steps": 1, "limit_val_batches": 1}}
+    args = _args(tmp_path, "ablations/components/img_bev_temp.yaml", tiny_nuscenes, steps)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        cli = run_lightning_cli(args)
+    ckpt = next((tmp_path / "checkpoints").glob("last.ckpt"))
+    restored = BEVSegmentationTask.load_from_checkpoint(ckpt)  # weights_only default (True on torch >= 2.6)
+    assert restored.class_names == cli.datamodule.class_names == (*STATIC_CLASSES, "occlusion")
+    assert restored.hparams["class_frequencies"] == cli.model.hparams["class_frequencies"]
+    batch = next(iter(cli.datamodule.val_dataloader()))
+    cli.model.eval(), restored.eval()
+    with torch.no_grad():
+        assert torch.equal(cli.model(batch).bev, restored(batch).bev)
