@@ -32,7 +32,8 @@ def test_python_dash_m_and_plugins_json():
     assert set(listing["components"]) >= {"backbones", "image branches", "aggregators", "BEV decoders", "data modules"}
 
 
-def test_fit_help_is_lightning(capsys):
+def test_fit_help_is_lightning(capsys, monkeypatch):
+    monkeypatch.setattr(sys, "argv", ["bevlab", "fit", "--help"])  # as a program would see it
     try:
         main(["fit", "--help"])
     except SystemExit as e:
