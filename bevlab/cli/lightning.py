@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Sequence
 from typing import Any
 
@@ -62,14 +63,23 @@ class BEVLabCLI(LightningCLI):
 
 
 def run_lightning_cli(args: Sequence[str] | None, run: bool = True) -> BEVLabCLI:
-    """Run LightningCLI on ``args`` (``None``: ``sys.argv[1:]``)."""
-    return BEVLabCLI(
-        model_class=None,
-        datamodule_class=BEVDataModule,
-        subclass_mode_model=True,
-        subclass_mode_data=True,
-        save_config_kwargs={"overwrite": True},
-        parser_kwargs={"prog": "bevlab", "default_env": True, "env_prefix": "BEVLAB"},
-        args=None if args is None else list(args),
-        run=run,
-    )
+    """Run LightningCLI on ``args`` (``None``: ``sys.argv[1:]``).
+
+    Explicit ``args`` (in-process calls) are shown to LightningCLI as the program's own command line, which is
+    what it expects and what lands in the saved ``config.yaml``.
+    """
+    saved = sys.argv
+    if args is not None:
+        sys.argv = ["bevlab", *args]
+    try:
+        return BEVLabCLI(
+            model_class=None,
+            datamodule_class=BEVDataModule,
+            subclass_mode_model=True,
+            subclass_mode_data=True,
+            save_config_kwargs={"overwrite": True},
+            parser_kwargs={"prog": "bevlab", "default_env": True, "env_prefix": "BEVLAB"},
+            run=run,
+        )
+    finally:
+        sys.argv = saved

@@ -32,8 +32,7 @@ def test_python_dash_m_and_plugins_json():
     assert set(listing["components"]) >= {"backbones", "image branches", "aggregators", "BEV decoders", "data modules"}
 
 
-def test_fit_help_is_lightning(capsys, monkeypatch):
-    monkeypatch.setattr(sys, "argv", ["bevlab", "fit", "--help"])  # as a program would see it
+def test_fit_help_is_lightning(capsys):
     try:
         main(["fit", "--help"])
     except SystemExit as e:
