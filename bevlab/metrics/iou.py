@@ -10,7 +10,9 @@ threshold`` (per-class thresholds). Regions (``setting``):
 The occlusion map is always scored on ``valid & fov`` (within the visible region it has no positives).
 A class with no ground-truth cell in the region has an undefined IoU: NaN, left out of every mean.
 Means: ``mean`` over every class, and the paper's groups when all their classes are predicted:
-``4-Mean`` (PON's four static classes), ``7-Mean`` (six static + occlusion), ``14-Mean`` (PON's 14 classes).
+``4-Mean`` (PON's four static classes), ``7-Mean`` (six static + occlusion), ``14-Mean`` (PON's 14 classes),
+``Argoverse-8-Mean`` (PON's Argoverse classes: drivable area + 7 objects; Argoverse 2's pedestrian crossings
+and lanes, which no published method reports, stay out of it and show per class).
 """
 
 from __future__ import annotations
@@ -20,13 +22,20 @@ from collections.abc import Mapping, Sequence
 import torch
 from torchmetrics import Metric
 
-from bevlab.data.protocol import OCCLUSION, PON_NUSCENES_CLASSES, PON_STATIC_CLASSES, STATIC_CLASSES
+from bevlab.data.protocol import (
+    OCCLUSION,
+    PON_ARGOVERSE_CLASSES,
+    PON_NUSCENES_CLASSES,
+    PON_STATIC_CLASSES,
+    STATIC_CLASSES,
+)
 
 SETTINGS = ("visible", "fov")
 MEAN_GROUPS: dict[str, tuple[str, ...]] = {
     "4-Mean": PON_STATIC_CLASSES,
     "7-Mean": (*STATIC_CLASSES, OCCLUSION),
     "14-Mean": PON_NUSCENES_CLASSES,
+    "Argoverse-8-Mean": PON_ARGOVERSE_CLASSES,
 }
 """The paper's means, by name: computed when every class of the group is predicted."""
 

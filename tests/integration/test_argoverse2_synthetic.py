@@ -234,3 +234,29 @@ def test_data_module_errors_name_the_option(synthetic, tmp_path):
         module(synthetic, camera="CAM_FRONT")
     with pytest.raises(ValueError, match="hold cameras"):
         module(synthetic, camera="ring_rear_left").setup()
+
+
+def test_the_models_heads_size_themselves_from_the_data_module(synthetic, tmp_path):
+    """``bevlab fit`` with the Argoverse 2 overlay and PON's Argoverse classes: no class count in a config."""
+    import warnings
+
+    from bevlab.cli.lightning import run_lightning_cli
+    from tests.integration.test_configs import CONFIGS, CPU
+
+    root, labels, _ = synthetic
+    args = ["fit", "--config", str(CONFIGS / "quickstart.yaml"),
+            "--config", str(CONFIGS / "data" / "argoverse2_synthetic.yaml"),
+            "--data.init_args.root", str(root), "--data.init_args.labels", str(labels),
+            "--data.init_args.classes", "static_object", "--data.init_args.image_size", "[64, 48]",
+            "--data.init_args.batch_size", "1", "--model.init_args.backbone.init_args.weights", "null",
+            "--trainer.default_root_dir", str(tmp_path), "--trainer.fast_dev_run", "true"]  # fmt: skip
+    for key, value in CPU.items():
+        args += [f"--trainer.{key}", str(value).lower() if isinstance(value, bool) else str(value)]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        cli = run_lightning_cli(args)
+    assert cli.trainer.global_step == 1
+    assert cli.model.class_names == ARGOVERSE2_LAYOUT.pon_classes
+    batch = next(iter(cli.datamodule.val_dataloader()))
+    with torch.no_grad():
+        assert cli.model(batch).bev.shape == (1, 8, 196, 200)

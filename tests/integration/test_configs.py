@@ -59,6 +59,23 @@ def tiny_nuscenes(tmp_path_factory) -> dict:
     return {"data": {"class_path": "bevlab.data.nuscenes.NuScenesDataModule", "init_args": init_args}}
 
 
+@pytest.fixture(scope="session")
+def tiny_av2(tmp_path_factory) -> dict:
+    """The synthetic world's ``tiny`` preset in Argoverse 2 format (1 train + 1 val log of 11 sweeps, every
+    2nd labelled) and the data overlay that points the Argoverse 2 configs at it."""
+    synth = pytest.importorskip("bevlab.data.synth")
+    from bevlab.data.labels.argoverse2 import prepare_argoverse2
+
+    root = synth.generate(
+        tmp_path_factory.mktemp("tiny") / "av2", "av2", preset="tiny", scenes=2, samples_per_scene=3, seed=1,
+        progress=False,
+    )  # fmt: skip
+    for split in ("train", "val"):
+        prepare_argoverse2(root, split, root.parent / "av2-labels" / split, every=2, progress=False)
+    init_args = {"root": str(root), "image_size": [64, 48], "batch_size": 1}
+    return {"data": {"class_path": "bevlab.data.argoverse2.Argoverse2DataModule", "init_args": init_args}}
+
+
 CPU = {
     "accelerator": "cpu",
     "devices": 1,
@@ -78,6 +95,8 @@ def composition(name: str) -> list[str]:
     data goes where ``DATA`` stands, else after them (``data/*.yaml`` run with their own tiny sizes)."""
     if name == "base.yaml":
         return ["base.yaml", "model/light.yaml"]
+    if name.startswith("data/argoverse2"):  # real data overlays: the tiny data of the same dataset after them
+        return ["base.yaml", "model/light.yaml", name, DATA]
     if name.startswith(("model/", "data/")):
         return ["base.yaml", "model/light.yaml", name] if name.startswith("data/") else ["base.yaml", name]
     if name.startswith("ablations/setting/"):  # an overlay of the data module's options
@@ -127,10 +146,11 @@ def test_the_config_list_is_complete():
 
 
 @pytest.mark.parametrize("name", ALL)
-def test_every_config_runs_one_training_step(name, tmp_path, capsys, tiny_nuscenes):
+def test_every_config_runs_one_training_step(name, tmp_path, capsys, request):
+    data = request.getfixturevalue("tiny_av2" if "argoverse2" in name else "tiny_nuscenes")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        cli = run_lightning_cli(_args(tmp_path, name, tiny_nuscenes))
+        cli = run_lightning_cli(_args(tmp_path, name, data))
     assert cli.trainer.global_step == 1
     assert "BEV IoU [%]" in capsys.readouterr().out
 
