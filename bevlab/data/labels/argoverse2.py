@@ -17,7 +17,7 @@ import logging
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cached_property, partial
 from pathlib import Path
 
 import numpy as np
@@ -214,10 +214,12 @@ class Av2Log:
                 f"so it cannot be labelled)"
             )
         table = read_feather(path)
-        out = {}
-        for ts, rows in table.groupby("timestamp_ns"):
-            out[int(ts)] = (bottom_corners_ego(rows), [argoverse2_class(c) for c in rows["category"]])
-        return out
+        corners = bottom_corners_ego(table)  # all at once, then split by sweep
+        classes = np.array([argoverse2_class(c) for c in table["category"]], dtype=object)
+        return {
+            int(ts): (corners[rows], classes[rows].tolist())
+            for ts, rows in table.groupby("timestamp_ns").indices.items()
+        }
 
     def cuboids(self, lidar_ts: int) -> tuple[np.ndarray, list[str | None]]:
         """Bottom corners ``(n, 4, 3)`` (ego frame at ``lidar_ts``) and PON class (or ``None``) of each
@@ -314,7 +316,7 @@ def process_log(log_id: str, job: _Job) -> SceneResult:
             frame.key,
             job.grid,
             job.overwrite,
-            lambda frame=frame: log_data.render(frame, job.grid),
+            partial(log_data.render, frame, job.grid),
             result,
             job.camera,
             ARGOVERSE2_LAYOUT,

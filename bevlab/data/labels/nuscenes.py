@@ -9,10 +9,12 @@ docs/labels.md.
 
 from __future__ import annotations
 
+import functools
 import logging
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -150,33 +152,29 @@ def process_scene(scene_name: str, job: _Job) -> SceneResult:
     maps = _maps_for(location, job)
     result = SceneResult(scene_name, {cam: SceneStats() for cam in job.cameras})
     for sample in scene_samples(nusc, scene):
-        lidar: list[np.ndarray] = []
-
-        def render(cam_sd: dict, sample: dict = sample, lidar: list = lidar) -> CameraLabels:
-            if not lidar:
-                if LIDAR not in sample["data"]:
-                    raise ValueError(f"sample {sample['token']} of {scene_name} has no {LIDAR} sweep")
-                lidar.append(lidar_points_world(nusc, nusc.get("sample_data", sample["data"][LIDAR])))
-            frame = camera_keyframe(nusc, cam_sd, lidar[0])
-            return render_camera_labels(
-                frame, maps.query(bev_patch_world(frame.world_from_cam, job.grid)), job.grid
-            )
-
+        sweep = functools.cache(partial(_sample_lidar, nusc, sample, scene_name))  # read once, when needed
         for cam in job.cameras:
             if cam not in sample["data"]:
                 raise ValueError(f"sample {sample['token']} of {scene_name} has no {cam} (--cameras)")
             cam_sd = nusc.get("sample_data", sample["data"][cam])
+            render = partial(_render, nusc, cam_sd, sweep, maps, job.grid)
             write_or_keep(
-                job.out,
-                cam_sd["token"],
-                job.grid,
-                job.overwrite,
-                lambda cam_sd=cam_sd: render(cam_sd),
-                result,
-                cam,
-                NUSCENES_LAYOUT,
+                job.out, cam_sd["token"], job.grid, job.overwrite, render, result, cam, NUSCENES_LAYOUT
             )
     return result
+
+
+def _sample_lidar(nusc, sample: dict, scene_name: str) -> np.ndarray:
+    if LIDAR not in sample["data"]:
+        raise ValueError(f"sample {sample['token']} of {scene_name} has no {LIDAR} sweep")
+    return lidar_points_world(nusc, nusc.get("sample_data", sample["data"][LIDAR]))
+
+
+def _render(
+    nusc, cam_sd: dict, sweep: Callable[[], np.ndarray], maps: MapPolygons, grid: BEVGrid
+) -> CameraLabels:
+    frame = camera_keyframe(nusc, cam_sd, sweep())
+    return render_camera_labels(frame, maps.query(bev_patch_world(frame.world_from_cam, grid)), grid)
 
 
 # ------------------------------------------------------------------------------------------- the command
