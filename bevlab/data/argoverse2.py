@@ -51,6 +51,7 @@ def index_logs(split_dir: Path, logs: Sequence[str], camera: str, every: int) ->
                 intrinsics=data.intrinsics,
                 world_from_cam=data.city_from_cam(f.image_ts),
                 world_from_ground=data.city_from_ground(f.image_ts),
+                distortion=data.distortion,
             )
             for f in log_frames(split_dir, log_id, camera, every)
         ]

@@ -36,8 +36,8 @@ class Clip(TypedDict, total=False):
     """bool ``b t 1 ih iw``, pixels whose ray meets the frame's own label grid in front of the camera at a
     valid cell."""
     token: list[str]
-    """The reference frame's label key: camera sample_data token (nuScenes) or ``log_id/camera/image timestamp``
-    (Argoverse 2)."""
+    """The reference frame's label key: camera sample_data token (nuScenes) or
+    ``log_id/camera/image timestamp`` (Argoverse 2)."""
     scene: list[str]
     """Scene name or log id of the clip."""
 

@@ -39,6 +39,9 @@ class FrameRecord:
     """``(4, 4)`` float64 the frame's own ground frame (its plane z = 0 is the road under the frame; the
     frame its labels were made in) in the fixed frame; ``None`` when the fixed frame's z = 0 is the road
     (nuScenes)."""
+    distortion: tuple[float, float, float] | None = None
+    """Radial distortion ``(k1, k2, k3)`` of the stored image (Argoverse 2); the image is undistorted on
+    loading so that the pinhole ``intrinsics`` hold. ``None``: already undistorted (nuScenes)."""
 
     def ground_from_cam(self, ground_from_world: np.ndarray | None = None) -> np.ndarray:
         """The camera pose in a ground frame (default: the frame's own)."""
@@ -55,9 +58,27 @@ KeyframeRecord = FrameRecord
 """The name the nuScenes module used first."""
 
 
-def load_image(path: str, stored_hw: tuple[int, int], size_hw: tuple[int, int]) -> np.ndarray:
+def undistort(
+    image: np.ndarray, intrinsics: np.ndarray, distortion: tuple[float, float, float]
+) -> np.ndarray:
+    """The pinhole image of the same ``intrinsics`` and size from a radially distorted one
+    (``x_d = x (1 + k1 r^2 + k2 r^4 + k3 r^6)`` in normalised coordinates, Argoverse 2's model), bilinear."""
+    k1, k2, k3 = (float(v) for v in distortion)
+    if k1 == k2 == k3 == 0.0:
+        return image
+    return cv2.undistort(image, np.asarray(intrinsics, dtype=np.float64), np.array([k1, k2, 0.0, 0.0, k3]))
+
+
+def load_image(
+    path: str,
+    stored_hw: tuple[int, int],
+    size_hw: tuple[int, int],
+    intrinsics: np.ndarray | None = None,
+    distortion: tuple[float, float, float] | None = None,
+) -> np.ndarray:
     """RGB uint8 ``(H, W, 3)`` resized (not cropped) to ``size_hw``; JPEG decoding at 1/2, 1/4 or 1/8 scale
-    when that still exceeds the target (faster, and pixel edges still map to pixel edges)."""
+    when that still exceeds the target (faster, and pixel edges still map to pixel edges). With
+    ``distortion`` (and the stored image's ``intrinsics``) the decoded image is undistorted first."""
     sh, sw = stored_hw
     flag = cv2.IMREAD_COLOR
     for factor, reduced in (
@@ -76,6 +97,9 @@ def load_image(path: str, stored_hw: tuple[int, int], size_hw: tuple[int, int]) 
     bgr = cv2.imread(path, flag)
     if bgr is None:
         raise ValueError(f"image {path} is missing or unreadable")
+    if distortion is not None:
+        k = scale_intrinsics(torch.from_numpy(np.asarray(intrinsics, np.float64)), stored_hw, bgr.shape[:2])
+        bgr = undistort(bgr, k.numpy(), distortion)
     if bgr.shape[:2] != tuple(size_hw):
         bgr = cv2.resize(bgr, (size_hw[1], size_hw[0]), interpolation=cv2.INTER_AREA)
     return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
@@ -118,7 +142,9 @@ class ClipDataset(Dataset):
         positions = self.sampler.positions(ref, len(frames))
         records = [frames[p] for p in positions]
         h, w = self.image_size
-        images = torch.from_numpy(np.stack([load_image(r.image, r.image_hw, (h, w)) for r in records]))
+        images = torch.from_numpy(
+            np.stack([load_image(r.image, r.image_hw, (h, w), r.intrinsics, r.distortion) for r in records])
+        )
         images = images.permute(0, 3, 1, 2).float().div_(255.0)  # t 3 h w
         if self.augment is not None:
             images = self.augment(images).clamp_(0.0, 1.0)
@@ -162,4 +188,4 @@ class ClipDataset(Dataset):
         return warped[:, :-1], hit & warped[:, -1:]
 
 
-__all__ = ["ClipDataset", "FrameRecord", "KeyframeRecord", "load_image"]
+__all__ = ["ClipDataset", "FrameRecord", "KeyframeRecord", "load_image", "undistort"]

@@ -122,14 +122,16 @@ class Av2Log:
         ):
             if not (self.dir / name).is_file():
                 raise ValueError(f"log {log_id}: {self.dir / name} does not exist")
-        cams = read_feather(self.dir / "calibration" / "intrinsics.feather")["sensor_name"].tolist()
-        if camera not in cams:
+        calib = read_feather(self.dir / "calibration" / "intrinsics.feather").set_index("sensor_name")
+        if camera not in calib.index:
             raise ValueError(
                 f"--camera {camera}: not in {self.dir / 'calibration' / 'intrinsics.feather'} "
-                f"({', '.join(cams)})"
+                f"({', '.join(calib.index)})"
             )
         pinhole = PinholeCamera.from_feather(self.dir, camera)
         self.intrinsics = np.asarray(pinhole.intrinsics.K, dtype=np.float64)
+        self.distortion = tuple(float(calib.loc[camera, k]) for k in ("k1", "k2", "k3"))
+        """Radial distortion of the images (av2 ships them unrectified; ``PinholeCamera`` ignores it)."""
         self.image_hw = (int(pinhole.height_px), int(pinhole.width_px))
         self.ego_from_cam = np.asarray(pinhole.ego_SE3_cam.transform_matrix, dtype=np.float64)
         self._poses = read_city_SE3_ego(self.dir)
@@ -442,6 +444,7 @@ def check_frames(split_dir: str | Path, keys: Sequence[str]) -> list[CheckFrame]
                 data.intrinsics,
                 ground_from_city @ data.city_from_cam(int(ts)),
                 f"{log_id}  {camera}  {ts}",
+                data.distortion,
             )
         )
     return frames

@@ -143,6 +143,8 @@ class CheckFrame:
     world_from_cam: np.ndarray
     """``(4, 4)`` in the ground frame the labels were made in."""
     title: str
+    distortion: tuple[float, float, float] | None = None
+    """Radial distortion of the image (undistorted before the labels are drawn into it)."""
 
 
 def render_checks(
@@ -164,6 +166,10 @@ def render_checks(
         bgr = cv2.imread(str(frame.image), cv2.IMREAD_COLOR)
         if bgr is None:
             raise ValueError(f"--check: image {frame.image} of {frame.key} is missing or unreadable")
+        if frame.distortion is not None:
+            from bevlab.data.clip_dataset import undistort
+
+            bgr = undistort(bgr, frame.intrinsics, frame.distortion)
         path = out / CHECK_DIR / f"{frame.key.replace('/', '_')}.png"
         path.parent.mkdir(parents=True, exist_ok=True)
         paths.append(
