@@ -200,3 +200,38 @@ def test_ground_frame_puts_the_road_at_z0(real):
     assert abs(np.median(ego[road, 2]) + 0.33) < 0.1
     assert abs(np.median(ground[road, 2])) < 0.1
     assert 0.25 < data.ego_height(data.city_from_ego(ts)) < 0.4
+
+
+def test_data_module_clips_of_the_real_log(real, tmp_path):
+    """Clips of the two sweeps (the log serves as train and val): poses in the reference's ground frame, by
+    hand from the feather tables, and the labels of the files."""
+    import os
+
+    from bevlab.data import Argoverse2DataModule
+
+    log_dir, base, image_ts, _ = real
+    root = tmp_path / "sensor"
+    for split in ("train", "val"):
+        (root / split).mkdir(parents=True)
+        os.symlink(base / "sensor" / "val" / LOG, root / split / LOG)
+        prepare_argoverse2(root, split, tmp_path / "labels" / split, every=1, progress=False)
+    dm = Argoverse2DataModule(
+        root=str(root), labels=str(tmp_path / "labels"), image_size=(64, 48), eval_num_frames=2,
+        eval_ref_index=0, eval_gap=(1, 1), batch_size=1,
+    )  # fmt: skip
+    item = dm.dataset("val")[0]
+    ref, nxt = (image_ts[t] for t in SWEEPS)
+    assert item["token"] == f"{LOG}/{CAMERA}/{ref}"
+    ground_from_city = np.linalg.inv(city_from_ground(log_dir, ref))
+    for i, ts in enumerate((ref, nxt)):
+        expected = ground_from_city @ city_from_ego(log_dir, ts) @ ego_from_cam(log_dir)
+        np.testing.assert_allclose(item["world_from_cam"][i].numpy(), expected, atol=1e-6)
+    assert (
+        1.6 < item["world_from_cam"][0, 2, 3] < 1.8
+    )  # the camera 1.40 m above the axle, 1.72 m above the road
+    pon, bevlab = read_camera_labels(base / "labels", item["token"])
+    np.testing.assert_array_equal(item["labels"][0].numpy(), decode_bits(bevlab, 9)[0])
+    np.testing.assert_array_equal(item["fov"].numpy(), decode_bits(bevlab, 9)[BIT_FOV])
+    assert (
+        item["image_labels"].shape == (2, 4, 16, 12) and item["image_labels"][:, 0, -4:].float().mean() > 0.5
+    )
