@@ -16,7 +16,7 @@ from pathlib import Path
 
 from bevlab.data.clip_dataset import ClipDataset, FrameRecord
 from bevlab.data.clip_module import ClipDataModule, check_label_manifest, resolve_classes
-from bevlab.data.labels.manifest import MANIFEST
+from bevlab.data.labels.manifest import read_manifest
 from bevlab.data.labels.reader import LabelReader
 from bevlab.data.protocol import ARGOVERSE2_LAYOUT
 from bevlab.geometry import BEVGrid
@@ -157,7 +157,8 @@ class Argoverse2DataModule(ClipDataModule):
         from bevlab.data.labels.argoverse2 import prepare_argoverse2
 
         for stage in STAGES:
-            if not (self.labels_dir / stage / MANIFEST).is_file():
+            manifest = read_manifest(self.labels_dir / stage)
+            if manifest is None or not manifest.complete:  # missing or interrupted: (re)run, it resumes
                 log.info(
                     "preparing the %s labels of %s into %s (first use)", stage, self.root, self.labels_dir
                 )
