@@ -100,6 +100,14 @@ def log_frames(split_dir: str | Path, log_id: str, camera: str, every: int = 1) 
     return frames
 
 
+_MAP_VERTICES = {
+    "vector_drivable_areas": lambda area: area.xyz,
+    "vector_pedestrian_crossings": lambda crossing: crossing.polygon,
+    "vector_lane_segments": lambda segment: segment.polygon_boundary,
+}
+"""The ``(n, 3)`` city vertices of an element of each av2 map layer."""
+
+
 def _translation_z(h: float) -> np.ndarray:
     t = np.eye(4)
     t[2, 3] = h
@@ -191,11 +199,9 @@ class Av2Log:
         except (RuntimeError, FileNotFoundError, KeyError) as err:
             raise ValueError(f"log {self.log_id}: cannot read the vector map in {map_dir} ({err})") from err
         vertices = {
-            "drivable_area": [d.xyz for d in avm.vector_drivable_areas.values()],
-            "ped_crossing": [c.polygon for c in avm.vector_pedestrian_crossings.values()],
-            "lane": [s.polygon_boundary for s in avm.vector_lane_segments.values()],
+            name: [_MAP_VERTICES[layer](element) for element in getattr(avm, layer).values()]
+            for name, layer in ARGOVERSE_MAP_LAYERS.items()
         }
-        assert set(vertices) == set(ARGOVERSE_MAP_LAYERS)
         polygons = {
             name: [p for v in rings if len(v) >= 3 for p in areal_parts(shapely.Polygon(v))]
             for name, rings in vertices.items()

@@ -90,7 +90,10 @@ def render_check(
     masks[..., 2] = bits[BIT_UNMAPPED]
     ignore = pon_bits[layout.pon_ignore_bit]
 
-    fig, axes = plt.subplots(1, 5, figsize=(22, 4.6), gridspec_kw={"width_ratios": [1.9, 1, 1, 1, 1]})
+    ratio = 1.07 * w / h  # the image panel as wide as its picture (landscape nuScenes: 1.9, portrait av2)
+    fig, axes = plt.subplots(
+        1, 5, figsize=(14.4 + 4 * ratio, 4.6), gridspec_kw={"width_ratios": [ratio, 1, 1, 1, 1]}
+    )
     extent = (grid.x_min, grid.x_max, grid.z_min, grid.z_max)
     axes[0].imshow(picture)
     axes[0].grid(False)
