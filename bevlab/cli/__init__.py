@@ -79,6 +79,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(__version__)
         return 0
 
+    from bevlab.errors import BEVLabError
+
+    try:
+        return _dispatch(args, in_process=argv is not None)
+    except BEVLabError as err:  # the user's data, options or disk: the message says where and what to do
+        print(f"bevlab: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("bevlab: interrupted", file=sys.stderr)
+        return 130
+
+
+def _dispatch(args: list[str], in_process: bool) -> int:
     from bevlab.plugins import load_builtins, load_plugins
 
     load_plugins()
@@ -91,7 +104,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         from bevlab.cli.lightning import run_lightning_cli
 
         # LightningCLI reads sys.argv itself when bevlab runs as a program
-        run_lightning_cli(None if argv is None else args)
+        run_lightning_cli(args if in_process else None)
         return 0
     known = ", ".join([*LIGHTNING_COMMANDS, *COMMANDS])
     print(f"bevlab: unknown command {command!r}; commands are: {known}. See 'bevlab --help'.", file=sys.stderr)

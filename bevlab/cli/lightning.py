@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 import sys
+import traceback
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
+import lightning as L
 from lightning.pytorch.cli import LightningArgumentParser, LightningCLI
 
 from bevlab.data.base import BEVDataModule
+from bevlab.errors import BEVLabError, ConfigError
 
 DATA_LINKS: dict[str, str] = {
     "class_names": "model.init_args.class_names",
@@ -60,6 +64,93 @@ class BEVLabCLI(LightningCLI):
             parser.link_arguments(
                 "data", target, compute_fn=_data_attribute(attribute), apply_on="instantiate"
             )
+
+    def instantiate_classes(self) -> None:
+        """Build the components; a :class:`~bevlab.errors.BEVLabError` raised by one of them (jsonargparse
+        wraps it in its own ``ValueError``) comes out again with the full option name
+        (``data.init_args.X``)."""
+        try:
+            super().instantiate_classes()
+        except ValueError as err:
+            found = _user_error(err)
+            if found is None:
+                raise
+            raise _with_component(found) from None
+
+    def _check_checkpoint(self) -> None:
+        """``--ckpt_path``: refuse a checkpoint whose class list or grid differ from the data module's before
+        any data is read (otherwise the run fails later with a tensor-shape error deep in torch)."""
+        ckpt = self.config.get(self.subcommand, {}).get("ckpt_path") if self.subcommand else None
+        if not ckpt or not Path(str(ckpt)).is_file():
+            return
+        check_checkpoint_layout(Path(str(ckpt)), self.model)
+
+    def before_fit(self) -> None:
+        self._check_checkpoint()
+
+    def before_validate(self) -> None:
+        self._check_checkpoint()
+
+    def before_test(self) -> None:
+        self._check_checkpoint()
+
+    def before_predict(self) -> None:
+        self._check_checkpoint()
+
+
+def check_checkpoint_layout(ckpt: Path, model: L.LightningModule) -> None:
+    """Raise :class:`ConfigError` (option ``--ckpt_path``) when the checkpoint's ``class_names`` or ``grid``
+    hyperparameters differ from ``model``'s (which the CLI linked from the data module)."""
+    import torch
+
+    try:
+        saved = torch.load(ckpt, map_location="cpu", weights_only=True, mmap=True).get("hyper_parameters", {})
+    except Exception as err:  # a truncated or foreign file: say so instead of a pickle traceback
+        raise ConfigError(f"cannot read the checkpoint {ckpt} ({err})", field="--ckpt_path") from err
+    hint = "pass the data options the checkpoint was trained with (its run's config.yaml), or another one"
+    want = tuple(getattr(model, "class_names", ()))
+    have = tuple(saved.get("class_names") or ())
+    if have and want and have != want:
+        raise ConfigError(
+            f"{ckpt} was trained for classes {list(have)}, but the data module gives {list(want)}",
+            field="--ckpt_path",
+            hint=hint,
+        )
+    grid = getattr(model, "grid", None)
+    have_grid = saved.get("grid")
+    if grid is not None and isinstance(have_grid, dict) and hasattr(grid, "to_dict"):
+        if {k: float(v) for k, v in have_grid.items()} != {k: float(v) for k, v in grid.to_dict().items()}:
+            raise ConfigError(
+                f"{ckpt} was trained on the grid {have_grid}, but the data module's grid is {grid.to_dict()}",
+                field="--ckpt_path",
+                hint=hint,
+            )
+
+
+def _user_error(err: BaseException) -> BEVLabError | None:
+    """The :class:`BEVLabError` in ``err``'s chain of causes, if any."""
+    seen: set[int] = set()
+    while err is not None and id(err) not in seen:
+        if isinstance(err, BEVLabError):
+            return err
+        seen.add(id(err))
+        err = err.__cause__ or err.__context__
+    return None
+
+
+def _with_component(err: BEVLabError) -> BEVLabError:
+    """``err`` with its field prefixed by the component that raised it (``data.init_args.``, ``model.``)."""
+    prefix = None
+    for frame, _ in traceback.walk_tb(err.__traceback__):
+        owner = frame.f_locals.get("self")
+        if isinstance(owner, L.LightningDataModule):
+            prefix = "data"
+        elif isinstance(owner, L.LightningModule):
+            prefix = "model"
+    if prefix is None:
+        return err
+    field = f"{prefix}.init_args.{err.field}" if err.field else prefix
+    return type(err)(err.what, path=err.path, field=field, hint=err.hint)
 
 
 def run_lightning_cli(args: Sequence[str] | None, run: bool = True) -> BEVLabCLI:

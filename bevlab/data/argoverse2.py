@@ -13,6 +13,7 @@ from __future__ import annotations
 import logging
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Literal
 
 from bevlab.data.clip_dataset import ClipDataset, FrameRecord
 from bevlab.data.clip_module import ClipDataModule, check_label_manifest, resolve_classes
@@ -77,7 +78,8 @@ class Argoverse2DataModule(ClipDataModule):
         classes: ``static`` (drivable_area, ped_crossing, lane + occlusion), ``static_object`` (PON's
             Argoverse classes: drivable_area + 7 objects) or a list of names (static classes, objects,
             occlusion).
-        batch_size, num_workers, pin_memory, augment, jitter: as in :class:`~bevlab.data.NuScenesDataModule`.
+        batch_size, num_workers, pin_memory, augment, jitter, on_bad_sample: as in
+            :class:`~bevlab.data.NuScenesDataModule`.
     """
 
     layout = ARGOVERSE2_LAYOUT
@@ -103,6 +105,7 @@ class Argoverse2DataModule(ClipDataModule):
         pin_memory: bool = False,
         augment: bool = True,
         jitter: tuple[float, float, float, float] = (0.3, 0.3, 0.3, 0.05),
+        on_bad_sample: Literal["fail", "skip"] = "fail",
     ) -> None:
         super().__init__(
             image_size=image_size,
@@ -118,6 +121,7 @@ class Argoverse2DataModule(ClipDataModule):
             pin_memory=pin_memory,
             augment=augment,
             jitter=jitter,
+            on_bad_sample=on_bad_sample,
         )
         self.save_hyperparameters()
         from bevlab.data.labels.argoverse2 import CAMERAS
@@ -206,7 +210,11 @@ class Argoverse2DataModule(ClipDataModule):
         if self._datasets:
             return
         self.prepare_data()
-        common = dict(image_size=self.image_size, image_label_stride=self.image_label_stride)
+        common = dict(
+            image_size=self.image_size,
+            image_label_stride=self.image_label_stride,
+            on_bad_sample=self.on_bad_sample,
+        )
         datasets = {}
         for name, sampler, augment in (
             ("train", self.train_clips, self.color_jitter()),

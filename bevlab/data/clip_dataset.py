@@ -9,7 +9,10 @@ image.
 
 from __future__ import annotations
 
+import logging
+import os
 from dataclasses import dataclass
+from typing import Literal
 
 import cv2
 import numpy as np
@@ -18,7 +21,14 @@ from torch.utils.data import Dataset
 
 from bevlab.data.clips import ClipSampler
 from bevlab.data.labels.reader import LabelReader
+from bevlab.errors import BadSampleError, ConfigError
 from bevlab.geometry import img_from_bev, invert_rigid, scale_intrinsics, warp_bev_to_image
+
+log = logging.getLogger("bevlab.data")
+BadSamplePolicy = Literal["fail", "skip"]
+MAX_CONSECUTIVE_SKIPS = 16
+"""With ``on_bad_sample="skip"``, this many bad samples in a row stop the run (the data is broken, not a
+sample)."""
 
 
 @dataclass(frozen=True)
@@ -69,6 +79,18 @@ def undistort(
     return cv2.undistort(image, np.asarray(intrinsics, dtype=np.float64), np.array([k1, k2, 0.0, 0.0, k3]))
 
 
+def _truncated_jpeg(path: str) -> bool:
+    """A JPEG file that does not end with the end-of-image marker (a copy or download cut short)."""
+    if not path.lower().endswith((".jpg", ".jpeg")):
+        return False
+    with open(path, "rb") as f:
+        f.seek(0, os.SEEK_END)
+        if f.tell() < 2:
+            return True
+        f.seek(-2, os.SEEK_END)
+        return f.read(2) != b"\xff\xd9"
+
+
 def load_image(
     path: str,
     stored_hw: tuple[int, int],
@@ -95,8 +117,10 @@ def load_image(
             flag = reduced
             break
     bgr = cv2.imread(path, flag)
-    if bgr is None:
-        raise ValueError(f"image {path} is missing or unreadable")
+    if bgr is None or _truncated_jpeg(path):  # OpenCV decodes a truncated JPEG to a grey-filled image
+        what = "does not exist" if not os.path.isfile(path) else "does not decode (truncated or corrupt)"
+        hint = "restore the file from the dataset's archive"
+        raise BadSampleError(f"camera image {what}", path=path, hint=hint)
     if distortion is not None:
         k = scale_intrinsics(torch.from_numpy(np.asarray(intrinsics, np.float64)), stored_hw, bgr.shape[:2])
         bgr = undistort(bgr, k.numpy(), distortion)
@@ -120,8 +144,21 @@ class ClipDataset(Dataset):
         image_size: tuple[int, int],
         image_label_stride: int,
         augment: torch.nn.Module | None = None,
+        on_bad_sample: BadSamplePolicy = "fail",
     ):
+        if on_bad_sample not in ("fail", "skip"):
+            raise ConfigError(f"must be fail or skip, got {on_bad_sample!r}", field="on_bad_sample")
         self.scenes = scenes
+        self.on_bad_sample = on_bad_sample
+        for name, frames in scenes.items():
+            if len(frames) < sampler.num_frames:
+                log.warning(
+                    "scene %s has %d frames, fewer than %s_num_frames=%d: its clips repeat its end frames",
+                    name,
+                    len(frames),
+                    sampler.name,
+                    sampler.num_frames,
+                )
         self.names = list(scenes)
         self.items = [(s, p) for s, name in enumerate(self.names) for p in range(len(scenes[name]))]
         self.sampler, self.reader = sampler, reader
@@ -136,6 +173,30 @@ class ClipDataset(Dataset):
         return len(self.items)
 
     def __getitem__(self, index: int) -> dict:
+        """The clip of ``index``. A sample that cannot be loaded (:class:`~bevlab.errors.BadSampleError`)
+        raises (``on_bad_sample="fail"``) or is replaced by the next good one with a warning; then the
+        sample's ``skipped`` entry counts the bad samples it replaces (the task sums them per epoch)."""
+        if self.on_bad_sample == "fail":
+            return self.load(index)
+        for skipped in range(MAX_CONSECUTIVE_SKIPS):
+            i = (index + skipped) % len(self.items)
+            try:
+                sample = self.load(i)
+            except BadSampleError as err:
+                s, ref = self.items[i]
+                log.warning("skipping bad sample %d (scene %s, frame %d): %s", i, self.names[s], ref, err)
+                continue
+            sample["skipped"] = torch.tensor(skipped, dtype=torch.int64)
+            return sample
+        raise BadSampleError(
+            f"{MAX_CONSECUTIVE_SKIPS} bad samples in a row from sample {index}: the data is broken",
+            field="on_bad_sample=skip",
+            hint="see the warnings above for the files",
+        )
+
+    def load(self, index: int) -> dict:
+        """The clip of ``index``; raises :class:`~bevlab.errors.BadSampleError` naming a file that cannot be
+        read."""
         s, ref = self.items[index]
         name = self.names[s]
         frames = self.scenes[name]

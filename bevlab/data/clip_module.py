@@ -18,10 +18,11 @@ import torch
 from torch.utils.data import DataLoader
 
 from bevlab.data.base import BEVDataModule
-from bevlab.data.clip_dataset import ClipDataset
+from bevlab.data.clip_dataset import BadSamplePolicy, ClipDataset
 from bevlab.data.clips import ClipSampler
 from bevlab.data.labels.manifest import MANIFEST, Manifest, read_manifest, read_stats, total_stats
 from bevlab.data.protocol import NUSCENES_LAYOUT, OCCLUSION, LabelLayout
+from bevlab.errors import ConfigError
 from bevlab.geometry import BEVGrid
 
 log = logging.getLogger("bevlab.data")
@@ -41,12 +42,16 @@ def resolve_classes(
             return layout.static_classes, (), True
         if classes == "static_object":
             return layout.pon_static_classes, layout.object_classes, False
-        raise ValueError(f"classes must be one of {CLASS_SETTINGS} or a list of class names, got {classes!r}")
+        raise ConfigError(
+            f"must be one of {CLASS_SETTINGS} or a list of class names, got {classes!r}", field="classes"
+        )
     names = list(classes)
     known = (*layout.static_classes, *layout.object_classes, OCCLUSION)
     unknown = [c for c in names if c not in known]
     if unknown or not names or len(set(names)) != len(names):
-        raise ValueError(f"classes: {unknown or names} invalid (each once, from {', '.join(known)})")
+        raise ConfigError(
+            f"{unknown or names} invalid (each once, from {', '.join(known)})", field="classes"
+        )
     return (
         tuple(c for c in names if c in layout.static_classes),
         tuple(c for c in names if c in layout.object_classes),
@@ -102,19 +107,23 @@ class ClipDataModule(BEVDataModule, metaclass=ABCMeta):
         pin_memory: bool,
         augment: bool,
         jitter: tuple[float, float, float, float],
+        on_bad_sample: BadSamplePolicy = "fail",
     ) -> None:
         super().__init__()
+        if on_bad_sample not in ("fail", "skip"):
+            raise ConfigError(f"must be fail or skip, got {on_bad_sample!r}", field="on_bad_sample")
+        self.on_bad_sample = on_bad_sample
         if len(tuple(image_size)) != 2 or min(image_size) < 8:
-            raise ValueError(f"image_size must be (H, W) with both >= 8, got {image_size!r}")
+            raise ConfigError(f"must be (H, W) with both >= 8, got {image_size!r}", field="image_size")
         for name, value in (("image_label_stride", image_label_stride), ("batch_size", batch_size)):
             if not isinstance(value, int) or value < 1:
-                raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+                raise ConfigError(f"must be an integer >= 1, got {value!r}", field=name)
         if not isinstance(num_workers, int) or num_workers < 0:
-            raise ValueError(f"num_workers must be an integer >= 0, got {num_workers!r}")
+            raise ConfigError(f"must be an integer >= 0, got {num_workers!r}", field="num_workers")
         if len(tuple(jitter)) != 4 or min(jitter) < 0:
-            raise ValueError(
-                f"jitter must be 4 non-negative strengths (brightness, contrast, saturation, hue), "
-                f"got {jitter!r}"
+            raise ConfigError(
+                f"must be 4 non-negative strengths (brightness, contrast, saturation, hue), got {jitter!r}",
+                field="jitter",
             )
         self.train_clips = ClipSampler(train_num_frames, train_ref_index, tuple(train_gap), name="train")
         self.eval_clips = ClipSampler(eval_num_frames, eval_ref_index, tuple(eval_gap), name="eval")

@@ -13,6 +13,8 @@ from dataclasses import dataclass
 
 import torch
 
+from bevlab.errors import ConfigError
+
 
 def clip_positions(reference: int, length: int, ref_index: int, gaps: Sequence[int]) -> list[int]:
     """Keyframe positions of a clip in a scene of ``length`` keyframes.
@@ -47,16 +49,20 @@ class ClipSampler:
 
     def __post_init__(self) -> None:
         if not isinstance(self.num_frames, int) or self.num_frames < 1:
-            raise ValueError(f"{self.name}_num_frames must be an integer >= 1, got {self.num_frames!r}")
+            raise ConfigError(
+                f"must be an integer >= 1, got {self.num_frames!r}", field=f"{self.name}_num_frames"
+            )
         if not 0 <= self.ref_index < self.num_frames:
-            raise ValueError(
-                f"{self.name}_ref_index must be in [0, {self.num_frames - 1}] for "
-                f"{self.num_frames} frames, got {self.ref_index!r}"
+            raise ConfigError(
+                f"must be in [0, {self.num_frames - 1}] for {self.num_frames} frames (the reference is "
+                f"a frame of the clip), got {self.ref_index!r}",
+                field=f"{self.name}_ref_index",
             )
         gap = tuple(self.gap)
         if len(gap) != 2 or not all(isinstance(g, int) for g in gap) or not 0 <= gap[0] <= gap[1]:
-            raise ValueError(
-                f"{self.name}_gap must be (min, max) integers with 0 <= min <= max, got {self.gap!r}"
+            raise ConfigError(
+                f"must be (min, max) integers with 0 <= min <= max, got {self.gap!r}",
+                field=f"{self.name}_gap",
             )
         object.__setattr__(self, "gap", gap)
 

@@ -14,12 +14,11 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Literal
 
-import numpy as np
-
 from bevlab.data.clip_dataset import ClipDataset, FrameRecord, KeyframeRecord, load_image
 from bevlab.data.clip_module import ClipDataModule, check_label_manifest, resolve_classes
 from bevlab.data.labels.manifest import MANIFEST
 from bevlab.data.labels.reader import LabelReader, detect_label_format
+from bevlab.errors import ConfigError, DataError
 from bevlab.geometry import BEVGrid
 
 log = logging.getLogger("bevlab.data")
@@ -39,7 +38,12 @@ def default_labels(dataroot: str | Path, version: str) -> Path:
 # ----------------------------------------------------------------------------------------------- the index
 def index_scenes(nusc, camera: str, scenes: Sequence[str]) -> dict[str, list[FrameRecord]]:
     """The camera keyframes of each scene, in time order."""
-    from bevlab.data.labels.nuscenes import scene_samples, world_from_sensor
+    from bevlab.data.labels.nuscenes import (
+        checked_intrinsics,
+        nuscenes_record,
+        scene_samples,
+        world_from_sensor,
+    )
 
     by_name = {s["name"]: s for s in nusc.scene}
     out: dict[str, list[FrameRecord]] = {}
@@ -47,15 +51,20 @@ def index_scenes(nusc, camera: str, scenes: Sequence[str]) -> dict[str, list[Fra
         records = []
         for sample in scene_samples(nusc, by_name[name]):
             if camera not in sample["data"]:
-                raise ValueError(f"camera {camera!r} missing in sample {sample['token']} of {name}")
-            sd = nusc.get("sample_data", sample["data"][camera])
-            calib = nusc.get("calibrated_sensor", sd["calibrated_sensor_token"])
+                raise DataError(
+                    f"sample {sample['token']} of {name} has no {camera} image", field="camera",
+                    path=Path(nusc.dataroot) / nusc.version / "sample_data.json",
+                )  # fmt: skip
+            sd = nuscenes_record(nusc, "sample_data", sample["data"][camera], f"sample {sample['token']}")
+            calib = nuscenes_record(
+                nusc, "calibrated_sensor", sd["calibrated_sensor_token"], f"sample_data {sd['token']}"
+            )
             records.append(
                 FrameRecord(
                     token=sd["token"],
                     image=str((Path(nusc.dataroot) / sd["filename"]).absolute()),
                     image_hw=(int(sd["height"]), int(sd["width"])),
-                    intrinsics=np.asarray(calib["camera_intrinsic"], dtype=np.float64),
+                    intrinsics=checked_intrinsics(calib, nusc),
                     world_from_cam=world_from_sensor(nusc, sd),
                 )
             )
@@ -99,6 +108,9 @@ class NuScenesDataModule(ClipDataModule):
         augment: photometric jitter of training clips, identical for all frames of a clip (kornia).
         jitter: (brightness, contrast, saturation, hue) strengths of that jitter.
         label_format: ``auto`` (detect), ``bevlab`` or ``pon``.
+        on_bad_sample: a sample whose image or label file is missing or does not decode: ``fail`` stops the
+            run with the file's name; ``skip`` replaces it by the next good sample with a warning and the
+            task prints the epoch's count at its end (docs/data.md).
     """
 
     def __init__(
@@ -124,6 +136,7 @@ class NuScenesDataModule(ClipDataModule):
         pin_memory: bool = False,
         augment: bool = True,
         jitter: tuple[float, float, float, float] = (0.3, 0.3, 0.3, 0.05),
+        on_bad_sample: Literal["fail", "skip"] = "fail",
         label_format: LabelFormat = "auto",
     ) -> None:
         super().__init__(
@@ -140,15 +153,16 @@ class NuScenesDataModule(ClipDataModule):
             pin_memory=pin_memory,
             augment=augment,
             jitter=jitter,
+            on_bad_sample=on_bad_sample,
         )
         self.save_hyperparameters()
         if split not in ("auto", "pon", "official", "synthetic"):
-            raise ValueError(f"split must be auto, pon, official or synthetic, got {split!r}")
+            raise ConfigError(f"must be auto, pon, official or synthetic, got {split!r}", field="split")
         if label_format not in ("auto", "bevlab", "pon"):
-            raise ValueError(f"label_format must be auto, bevlab or pon, got {label_format!r}")
+            raise ConfigError(f"must be auto, bevlab or pon, got {label_format!r}", field="label_format")
         for name, scenes in (("train_scenes", train_scenes), ("val_scenes", val_scenes)):
             if scenes is not None and not scenes:
-                raise ValueError(f"{name}: give at least one scene name (or leave it unset)")
+                raise ConfigError("give at least one scene name (or leave it unset)", field=name)
         self.static_classes, self.object_classes, self.predict_occlusion = resolve_classes(classes)
         if label_format == "pon":
             LabelReader(
@@ -270,7 +284,12 @@ class NuScenesDataModule(ClipDataModule):
                 f"{reader.path(missing[0])}): run 'bevlab prepare nuscenes --dataroot {self.dataroot} "
                 f"--version {self.version} --out {self.labels_dir} --cameras {self.camera}'"
             )
-        common = dict(reader=reader, image_size=self.image_size, image_label_stride=self.image_label_stride)
+        common = dict(
+            reader=reader,
+            image_size=self.image_size,
+            image_label_stride=self.image_label_stride,
+            on_bad_sample=self.on_bad_sample,
+        )
         self._datasets = {
             "train": ClipDataset(
                 {n: index[n] for n in scenes["train"]},

@@ -17,13 +17,15 @@ from dataclasses import dataclass
 
 import torch
 
+from bevlab.errors import ConfigError
+
 _TOLERANCE = 1e-6
 
 
 def _cell_count(lo: float, hi: float, resolution: float, axis: str) -> int:
     n = (hi - lo) / resolution
     if abs(n - round(n)) > _TOLERANCE * max(1.0, abs(n)):
-        raise ValueError(
+        raise ConfigError(
             f"BEVGrid: the {axis} extent [{lo}, {hi}] m is not a multiple of the resolution {resolution} m "
             f"({n:.4f} cells); choose an extent or resolution that divides evenly"
         )
@@ -47,13 +49,13 @@ class BEVGrid:
         for name in ("x_min", "x_max", "z_min", "z_max", "resolution"):
             value = getattr(self, name)
             if not isinstance(value, (int, float)) or not math.isfinite(value):
-                raise ValueError(f"BEVGrid.{name} must be a finite number, got {value!r}")
+                raise ConfigError(f"BEVGrid.{name} must be a finite number, got {value!r}")
         if self.resolution <= 0:
-            raise ValueError(f"BEVGrid.resolution must be > 0, got {self.resolution}")
+            raise ConfigError(f"BEVGrid.resolution must be > 0, got {self.resolution}")
         if self.x_max <= self.x_min:
-            raise ValueError(f"BEVGrid: x_max ({self.x_max}) must be greater than x_min ({self.x_min})")
+            raise ConfigError(f"BEVGrid: x_max ({self.x_max}) must be greater than x_min ({self.x_min})")
         if self.z_max <= self.z_min:
-            raise ValueError(f"BEVGrid: z_max ({self.z_max}) must be greater than z_min ({self.z_min})")
+            raise ConfigError(f"BEVGrid: z_max ({self.z_max}) must be greater than z_min ({self.z_min})")
         _cell_count(self.x_min, self.x_max, self.resolution, "x")
         _cell_count(self.z_min, self.z_max, self.resolution, "z")
 
@@ -139,7 +141,7 @@ class BEVGrid:
         cells = {}
         for name, m in (("margin_x", margin_x), ("margin_near", margin_near), ("margin_far", margin_far)):
             if m < 0:
-                raise ValueError(f"BEVGrid.extended: {name} must be >= 0, got {m}")
+                raise ConfigError(f"BEVGrid.extended: {name} must be >= 0, got {m}")
             cells[name] = _cell_count(0.0, m, r, name) if m > 0 else 0
         w = self.width + 2 * cells["margin_x"]
         h = self.height + cells["margin_near"] + cells["margin_far"]

@@ -19,6 +19,7 @@ from lightning.pytorch.cli import LRSchedulerCallable, OptimizerCallable
 from rich.console import Console
 
 from bevlab.data.protocol import OCCLUSION
+from bevlab.errors import ConfigError, NonFiniteLossError
 from bevlab.geometry import BEVGrid
 from bevlab.losses import BEVSegmentationLoss, LossWeights, alpha_from_frequencies
 from bevlab.metrics import BEVIoU, class_thresholds, iou_table
@@ -98,6 +99,14 @@ class BEVSegmentationTask(L.LightningModule):
         )
         self.predict_occlusion = OCCLUSION in self.class_names
         self.grid = _as_grid(grid)
+        try:
+            self.grid.extended(*margins)
+        except (TypeError, ValueError) as err:
+            raise ConfigError(
+                f"{err} (the extended grid is the target grid {self.grid.to_dict()} plus these margins, "
+                f"in whole cells)",
+                field="margins",
+            ) from err
         self.net = BEVNet(
             backbone if backbone is not None else ResNetBackbone(),
             self.grid,
@@ -140,6 +149,7 @@ class BEVSegmentationTask(L.LightningModule):
         self.monitor = monitor
         self.val_images = val_images
         self._panels: list = []
+        self._skipped: dict[str, int] = {}
 
     # ------------------------------------------------------------------------------------------------ steps
     def forward(self, batch: Mapping[str, torch.Tensor]) -> BEVNetOutput:
@@ -149,6 +159,9 @@ class BEVSegmentationTask(L.LightningModule):
         out = self.net(batch)
         terms = self.loss(out, batch)
         bs = batch["images"].shape[0]
+        self._count_skipped(batch, "train")
+        if not torch.isfinite(terms["loss"]):
+            self._stop_on_nonfinite_loss(terms, batch)
         self.log_dict(
             {f"train/loss_{k}" if k != "loss" else "train/loss": v for k, v in terms.items()},
             batch_size=bs,
@@ -157,7 +170,39 @@ class BEVSegmentationTask(L.LightningModule):
         self.log("loss", terms["loss"], batch_size=bs, prog_bar=True, logger=False)
         return terms["loss"]
 
+    def _stop_on_nonfinite_loss(self, terms: Mapping[str, torch.Tensor], batch: Mapping) -> None:
+        """Raise :class:`NonFiniteLossError` before the bad loss reaches backward / the optimiser: the weights
+        and every checkpoint written so far stay as they were (Lightning saves nothing on an exception)."""
+        values = ", ".join(f"{k}={float(v):.4g}" for k, v in terms.items())
+        where = f"scenes {sorted(set(batch['scene']))}" if "scene" in batch else "this batch"
+        raise NonFiniteLossError(
+            f"the training loss is not finite at step {self.global_step} (epoch {self.current_epoch}; "
+            f"{values}; {where}); the run stopped before this step changed the weights",
+            field="train/loss",
+            hint="the checkpoints written before (e.g. checkpoints/last.ckpt) hold the last good state: "
+            "lower the learning rate or check those samples, then resume with --ckpt_path",
+        )
+
+    def _count_skipped(self, batch: Mapping, stage: str) -> None:
+        if "skipped" in batch:  # the data module's on_bad_sample="skip"
+            self._skipped[stage] = self._skipped.get(stage, 0) + int(batch["skipped"].sum())
+
+    def _report_skipped(self, stage: str) -> None:
+        count = self._skipped.pop(stage, 0)
+        if count:
+            log.warning(
+                "%s epoch %d: %d bad sample(s) were skipped (on_bad_sample=skip); the warnings above name "
+                "their files",
+                stage,
+                self.current_epoch,
+                count,
+            )
+
+    def on_train_epoch_end(self) -> None:
+        self._report_skipped("train")
+
     def _eval_step(self, stage: str, batch: Mapping[str, torch.Tensor], batch_idx: int) -> None:
+        self._count_skipped(batch, stage)
         out = self.net(batch)
         terms = self.loss(out, batch)
         self.log(f"{stage}/loss", terms["loss"], batch_size=batch["images"].shape[0], sync_dist=True)
@@ -200,6 +245,7 @@ class BEVSegmentationTask(L.LightningModule):
         self._end_epoch("test")
 
     def _end_epoch(self, stage: str) -> None:
+        self._report_skipped(stage)
         metrics = [self.metrics[f"{stage}_visible"], self.metrics[f"{stage}_fov"]]
         if not metrics[0].update_called:  # e.g. limit_val_batches=0
             return

@@ -10,7 +10,13 @@ from typing import Any
 import cv2
 import numpy as np
 
+from bevlab.errors import BadSampleError, write_error
+
 TEMP_SUFFIX = ".tmp"
+RELABEL = (
+    "rerun the 'bevlab prepare' command that made this label folder (it keeps valid files and rewrites "
+    "missing or invalid ones)"
+)
 
 
 def _temp_path(path: Path) -> Path:
@@ -21,6 +27,7 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> None:
     """Write ``data`` to ``path`` through a temp file in the same folder and ``os.replace``.
 
     A reader (or a rerun after a kill) sees either the old file, the complete new one, or nothing.
+    Disk-full and permission errors raise :class:`bevlab.errors.WriteError` naming ``path``.
     """
     path = Path(path)
     tmp = _temp_path(path)
@@ -28,6 +35,9 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> None:
         with open(tmp, "wb") as f:
             f.write(data)
         os.replace(tmp, path)
+    except OSError as err:
+        tmp.unlink(missing_ok=True)
+        raise write_error(path, err) from err
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
@@ -68,18 +78,18 @@ def write_label(path: str | Path, label: np.ndarray) -> None:
 def read_label(path: str | Path, shape: tuple[int, int] | None = None) -> np.ndarray:
     """Read a label PNG (bevlab's or PON's: 16-bit greyscale) as a ``(h, w)`` uint16 array.
 
-    Raises ``ValueError`` naming the file when it is missing, unreadable, not 16-bit greyscale or, when
-    ``shape`` is given, of another size.
+    Raises :class:`bevlab.errors.BadSampleError` (a ``ValueError``) naming the file when it is missing,
+    unreadable, not 16-bit greyscale or, when ``shape`` is given, of another size.
     """
     label = try_read_label(path, shape)
     if label is None:
         path = Path(path)
         if not path.exists():
-            raise ValueError(f"label file {path} does not exist")
-        raw = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-        found = "unreadable" if raw is None else f"{raw.dtype} {raw.shape}"
-        want = f"uint16 {shape}" if shape else "a 16-bit greyscale PNG"
-        raise ValueError(f"label file {path} is not a valid label: expected {want}, found {found}")
+            raise BadSampleError("label file does not exist", path=path, hint=RELABEL)
+        raw = cv2.imread(str(path), cv2.IMREAD_UNCHANGED) if path.is_file() else None
+        found = "a file that does not decode" if raw is None else f"{raw.dtype} {raw.shape}"
+        want = f"uint16 {tuple(shape)}" if shape else "a 16-bit greyscale PNG"
+        raise BadSampleError(f"not a valid label: expected {want}, found {found}", path=path, hint=RELABEL)
     return label
 
 

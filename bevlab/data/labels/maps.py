@@ -10,6 +10,7 @@ import numpy as np
 import shapely
 
 from bevlab.data.protocol import NUSCENES_MAP_LAYERS, STATIC_CLASSES
+from bevlab.errors import DataError
 
 log = logging.getLogger("bevlab.prepare")
 
@@ -79,12 +80,19 @@ def load_map_polygons(dataroot: str | Path, location: str) -> MapPolygons:
     file is an error; missing or empty layers are warnings (their class is all 0).
     """
     path = Path(dataroot) / "maps" / "expansion" / f"{location}.json"
+    hint = f"download the nuScenes map expansion v1.3 into {path.parent}"
     if not path.is_file():
-        raise ValueError(
-            f"map expansion file {path} for location {location!r} does not exist "
-            f"(download the nuScenes map expansion v1.3 into {path.parent})"
-        )
-    nusc_map = _tolerant_map_class()(str(dataroot), location)
+        raise DataError(f"the map expansion file of {location!r} does not exist", path=path, hint=hint)
+    try:
+        nusc_map = _tolerant_map_class()(str(dataroot), location)
+        polygons = _layer_polygons(nusc_map, path)
+    except (ValueError, KeyError, TypeError, IndexError) as err:  # JSONDecodeError is a ValueError
+        raise DataError(f"the map expansion file is malformed ({type(err).__name__}: {err})", path=path,
+                        hint=f"replace it: {hint}") from err  # fmt: skip
+    return MapPolygons(location, polygons)
+
+
+def _layer_polygons(nusc_map, path: Path) -> dict[str, list[shapely.Polygon]]:
     polygons: dict[str, list[shapely.Polygon]] = {}
     for name in STATIC_CLASSES:
         layer = NUSCENES_MAP_LAYERS[name]
@@ -100,4 +108,4 @@ def load_map_polygons(dataroot: str | Path, location: str) -> MapPolygons:
             log.warning("map %s has no layer %r: %s labels are all 0", path, layer, name)
         elif not polys:
             log.warning("map layer %r of %s is empty: %s labels are all 0", layer, path, name)
-    return MapPolygons(location, polygons)
+    return polygons

@@ -34,6 +34,7 @@ from bevlab.data.labels.manifest import Manifest, SceneStats
 from bevlab.data.labels.maps import MapPolygons, load_map_polygons
 from bevlab.data.labels.render import CameraKeyframe, CameraLabels, bev_patch_world, render_camera_labels
 from bevlab.data.protocol import NUSCENES_LAYOUT
+from bevlab.errors import DataError
 from bevlab.geometry import BEVGrid
 
 log = logging.getLogger("bevlab.prepare")
@@ -51,28 +52,117 @@ LIDAR = "LIDAR_TOP"
 
 # ------------------------------------------------------------------------------------------- devkit access
 def load_nuscenes(dataroot: str | Path, version: str):
-    """``NuScenes(version, dataroot)`` without its chatter, with a clear error for a wrong path."""
+    """``NuScenes(version, dataroot)`` without its chatter; a missing dataroot, version folder or table, a
+    table that does not parse and a record that refers to a missing one are :class:`DataError` naming the
+    file."""
+    import json
+    import traceback
+
     from nuscenes import NuScenes
 
-    table_root = Path(dataroot) / version
+    root = Path(dataroot)
+    if not root.is_dir():
+        raise DataError(
+            "the nuScenes dataroot does not exist", path=root, field="dataroot",
+            hint="point it at the folder holding <version>/, maps/ and samples/ (or run 'bevlab synth')",
+        )  # fmt: skip
+    table_root = root / version
     if not table_root.is_dir():
-        found = sorted(p.name for p in Path(dataroot).glob("v1.0-*")) if Path(dataroot).is_dir() else []
-        hint = f" (found: {', '.join(found)})" if found else ""
-        raise ValueError(f"--version {version!r}: no table folder {table_root}{hint}")
-    return NuScenes(version=version, dataroot=str(dataroot), verbose=False)
+        found = sorted(p.name for p in root.glob("v1.0-*"))
+        raise DataError(
+            "no such table folder in the dataroot", path=table_root, field="version",
+            hint=f"the versions there are: {', '.join(found)}" if found else "check the dataroot and version",
+        )  # fmt: skip
+    hint = "re-extract the dataset's metadata archive (the tables must come from one release)"
+    try:
+        return NuScenes(version=version, dataroot=str(dataroot), verbose=False)
+    except FileNotFoundError as err:
+        raise DataError("a table file is missing", path=err.filename, field="version", hint=hint) from err
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        table = next((f.f_locals.get("table_name") for f, _ in traceback.walk_tb(err.__traceback__)
+                      if "table_name" in f.f_locals), None)  # fmt: skip
+        path = table_root / f"{table}.json" if table else table_root
+        raise DataError(f"the table does not parse as JSON ({err})", path=path, hint=hint) from err
+    except (KeyError, TypeError, IndexError) as err:
+        raise DataError(
+            f"the tables are inconsistent: a record refers to {err} that is not there or is malformed",
+            path=table_root, hint=hint,
+        ) from err  # fmt: skip
 
 
-def _rigid(record: dict) -> np.ndarray:
+def nuscenes_record(nusc, table: str, token: str, referrer: str) -> dict:
+    """``nusc.get(table, token)``; a missing record is a :class:`DataError` naming the table file and the
+    record that refers to it (``referrer``, e.g. ``sample_data <token>``)."""
+    try:
+        return nusc.get(table, token)
+    except KeyError:
+        raise DataError(
+            f"{referrer} refers to {table} {token!r}, which is not in the table",
+            path=Path(nusc.dataroot) / nusc.version / f"{table}.json",
+            hint="re-extract the dataset's metadata archive (the tables must come from one release)",
+        ) from None
+
+
+def checked_rigid(record: dict, table: str, nusc=None) -> np.ndarray:
+    """``(4, 4)`` float64 transform of a nuScenes ``ego_pose`` / ``calibrated_sensor`` record; a missing,
+    non-finite or zero field is a :class:`DataError` naming the table and record."""
     from bevlab.geometry import rigid_from_nuscenes
 
+    where = Path(nusc.dataroot) / nusc.version / f"{table}.json" if nusc is not None else f"{table}.json"
+    for name, size in (("translation", 3), ("rotation", 4)):
+        value = record.get(name)
+        try:
+            array = np.asarray(value, dtype=np.float64)
+        except (TypeError, ValueError):
+            array = np.full(0, np.nan)
+        problem = None
+        if array.shape != (size,):
+            problem = f"must be {size} numbers, got {value!r}"
+        elif not np.isfinite(array).all():
+            problem = f"holds NaN or inf: {value!r}"
+        elif name == "rotation" and np.linalg.norm(array) < 1e-9:
+            problem = "is a zero quaternion"
+        if problem:
+            raise DataError(
+                problem, path=where, field=f"{table} {record.get('token')!r}: {name}",
+                hint="fix or restore this record (a broken pose would silently misplace every label)",
+            )  # fmt: skip
     return rigid_from_nuscenes(record["translation"], record["rotation"]).numpy()
 
 
+def checked_intrinsics(record: dict, nusc=None) -> np.ndarray:
+    """``(3, 3)`` float64 ``camera_intrinsic`` of a ``calibrated_sensor`` record; anything but a finite
+    pinhole matrix (fx, fy > 0, last row 0 0 1) is a :class:`DataError` naming the table and record."""
+    where = Path(nusc.dataroot) / nusc.version / "calibrated_sensor.json" if nusc is not None else None
+    value = record.get("camera_intrinsic")
+    try:
+        k = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        k = np.full(0, np.nan)
+    ok = (
+        k.shape == (3, 3)
+        and np.isfinite(k).all()
+        and k[0, 0] > 0
+        and k[1, 1] > 0
+        and np.array_equal(k[2], [0.0, 0.0, 1.0])
+    )
+    if not ok:
+        raise DataError(
+            f"must be a finite 3 x 3 pinhole matrix (fx, fy > 0, last row 0 0 1), got {value!r}",
+            path=where or "calibrated_sensor.json",
+            field=f"calibrated_sensor {record.get('token')!r}: camera_intrinsic",
+            hint="fix or restore this record of the camera's calibration",
+        )
+    return k
+
+
 def world_from_sensor(nusc, sample_data: dict) -> np.ndarray:
-    """``(4, 4)`` pose of a sample_data's sensor in the global frame (ego pose @ calibration)."""
-    pose = nusc.get("ego_pose", sample_data["ego_pose_token"])
-    calib = nusc.get("calibrated_sensor", sample_data["calibrated_sensor_token"])
-    return _rigid(pose) @ _rigid(calib)
+    """``(4, 4)`` pose of a sample_data's sensor in the global frame (ego pose @ calibration); a missing or
+    broken ego pose or calibration is a :class:`DataError` naming the table and record."""
+    referrer = f"sample_data {sample_data['token']!r} ({sample_data.get('filename')})"
+    pose = nuscenes_record(nusc, "ego_pose", sample_data["ego_pose_token"], referrer)
+    calib = nuscenes_record(nusc, "calibrated_sensor", sample_data["calibrated_sensor_token"], referrer)
+    return checked_rigid(pose, "ego_pose", nusc) @ checked_rigid(calib, "calibrated_sensor", nusc)
 
 
 def lidar_points_world(nusc, lidar_sd: dict) -> np.ndarray:
@@ -80,9 +170,18 @@ def lidar_points_world(nusc, lidar_sd: dict) -> np.ndarray:
     from nuscenes.utils.data_classes import LidarPointCloud
 
     path = Path(nusc.dataroot) / lidar_sd["filename"]
+    hint = "restore the file from the dataset's archive, then rerun the same command"
     if not path.is_file():
-        raise ValueError(f"LiDAR sweep {path} (sample_data {lidar_sd['token']}) does not exist")
+        raise DataError(f"LiDAR sweep of sample_data {lidar_sd['token']} is missing", path=path, hint=hint)
+    size = path.stat().st_size
+    if size == 0 or size % (5 * 4):
+        raise DataError(
+            f"LiDAR sweep is truncated or corrupt ({size} bytes, not a whole number of 5 float32 points)",
+            path=path, hint=hint,
+        )  # fmt: skip
     pts = LidarPointCloud.from_file(str(path)).points[:3].T.astype(np.float64)
+    if not np.isfinite(pts).all():
+        raise DataError("LiDAR sweep holds NaN or inf coordinates (corrupt file)", path=path, hint=hint)
     t = world_from_sensor(nusc, lidar_sd)
     return pts @ t[:3, :3].T + t[:3, 3]
 
@@ -91,12 +190,12 @@ def camera_keyframe(nusc, cam_sd: dict, lidar_world: np.ndarray) -> CameraKeyfra
     """The :class:`CameraKeyframe` of one camera sample_data: calibration, pose, box footprints, LiDAR."""
     from nuscenes.eval.detection.utils import category_to_detection_name
 
-    calib = nusc.get("calibrated_sensor", cam_sd["calibrated_sensor_token"])
+    calib = nuscenes_record(nusc, "calibrated_sensor", cam_sd["calibrated_sensor_token"], cam_sd["token"])
     boxes = nusc.get_boxes(cam_sd["token"])
     footprints = np.array([b.bottom_corners()[:2].T for b in boxes]).reshape(-1, 4, 2)
     return CameraKeyframe(
         token=cam_sd["token"],
-        intrinsics=np.asarray(calib["camera_intrinsic"], dtype=np.float64),
+        intrinsics=checked_intrinsics(calib, nusc),
         world_from_cam=world_from_sensor(nusc, cam_sd),
         image_hw=(int(cam_sd["height"]), int(cam_sd["width"])),
         box_footprints=footprints,

@@ -11,13 +11,31 @@ from typing import Any
 import cv2
 import numpy as np
 
+from bevlab.errors import write_error
+
+
+def _temp(path: Path) -> Path:
+    return path.with_name(f".{path.name}.tmp{os.getpid()}")
+
+
+def _atomic(path: Path, write) -> None:
+    """``write(tmp)`` then rename to ``path``; on any failure the temp file is removed, and an ``OSError``
+    (disk full, permission) becomes a :class:`bevlab.errors.WriteError` naming ``path``."""
+    tmp = _temp(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write(tmp)
+        os.replace(tmp, path)
+    except OSError as err:
+        tmp.unlink(missing_ok=True)
+        raise write_error(path, err) from err
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
 
 def write_bytes(path: Path, data: bytes) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    with open(tmp, "wb") as f:
-        f.write(data)
-    os.replace(tmp, path)
+    _atomic(path, lambda tmp: tmp.write_bytes(data))
 
 
 def write_json(path: Path, obj: Any, indent: int | None = 0) -> None:
@@ -40,7 +58,5 @@ def write_feather(path: Path, table) -> None:
     import pyarrow as pa
     import pyarrow.feather as feather
 
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    feather.write_feather(pa.Table.from_pandas(table, preserve_index=False), tmp, compression="lz4")
-    os.replace(tmp, path)
+    arrow = pa.Table.from_pandas(table, preserve_index=False)
+    _atomic(path, lambda tmp: feather.write_feather(arrow, tmp, compression="lz4"))

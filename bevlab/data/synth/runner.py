@@ -17,6 +17,7 @@ from typing import Any, Literal
 from bevlab.data.synth.io import write_json
 from bevlab.data.synth.presets import SynthParams, resolve_params
 from bevlab.data.synth.world import World
+from bevlab.errors import BEVLabError
 
 GENERATOR_VERSION = "1"
 """Bumped whenever the same arguments would produce different files."""
@@ -25,7 +26,7 @@ STATE = ".bevlab_synth"
 FORMATS = ("nuscenes", "av2")
 
 
-class SynthError(ValueError):
+class SynthError(BEVLabError):
     """Bad arguments or an output folder that cannot be used."""
 
 

@@ -182,7 +182,7 @@ def test_reads_a_pon_generated_folder(dataset, tmp_path):
 @pytest.mark.parametrize(
     "kwargs, match",
     [
-        ({"classes": "everything"}, "classes must be one of"),
+        ({"classes": "everything"}, "classes: must be one of"),
         ({"classes": ["car", "tree"]}, "classes"),
         ({"train_ref_index": 4}, "train_ref_index"),
         ({"eval_gap": (3, 2)}, "eval_gap"),

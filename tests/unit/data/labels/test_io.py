@@ -38,13 +38,13 @@ def test_reads_what_pons_generator_writes(tmp_path):
 
 def test_invalid_files_are_named(tmp_path):
     assert try_read_label(tmp_path / "missing.png") is None
-    with pytest.raises(ValueError, match="missing.png does not exist"):
+    with pytest.raises(ValueError, match="missing.png: label file does not exist; rerun the 'bevlab prepare"):
         read_label(tmp_path / "missing.png")
     (tmp_path / "cut.png").write_bytes(b"\x89PNG\r\n")
-    with pytest.raises(ValueError, match="cut.png is not a valid label"):
+    with pytest.raises(ValueError, match="cut.png: not a valid label"):
         read_label(tmp_path / "cut.png")
     write_label(tmp_path / "small.png", random_label()[:10])
-    with pytest.raises(ValueError, match=r"small.png .*\(196, 200\)"):
+    with pytest.raises(ValueError, match=r"small.png: .*\(196, 200\)"):
         read_label(tmp_path / "small.png", (196, 200))
     with pytest.raises(ValueError, match="uint16"):
         write_label(tmp_path / "x.png", np.zeros((4, 4), np.uint8))

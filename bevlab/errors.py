@@ -1,0 +1,102 @@
+"""bevlab's errors a user can act on: each names where (file, option), what is wrong and what to do.
+
+Every error of this family is a ``ValueError`` (code that catches ``ValueError`` keeps working) and is
+printed by the ``bevlab`` command as one line ``bevlab: error: <message>`` without a traceback
+(:func:`bevlab.cli.main`). Anything else that escapes is a bug and keeps its traceback. See
+docs/reliability.md.
+"""
+
+from __future__ import annotations
+
+import errno
+from pathlib import Path
+
+
+class BEVLabError(ValueError):
+    """A problem with the user's data, configuration or disk, described for the user.
+
+    Args:
+        what: what is wrong (one sentence, no trailing full stop).
+        path: the file or folder concerned.
+        field: the option, table field or record concerned (``--data.init_args.train_num_frames``,
+            ``ego_pose.translation``).
+        hint: what to do about it (e.g. the ``bevlab prepare`` command to run).
+
+    ``str(error)`` is ``"<path>: <field>: <what>; <hint>"`` with the parts that are given.
+    """
+
+    def __init__(
+        self, what: str, *, path: str | Path | None = None, field: str | None = None, hint: str | None = None
+    ) -> None:
+        self.what, self.path, self.field, self.hint = what, None if path is None else str(path), field, hint
+        super().__init__(self.message)
+
+    @property
+    def message(self) -> str:
+        where = ": ".join(str(p) for p in (self.path, self.field) if p)
+        text = f"{where}: {self.what}" if where else self.what
+        return f"{text}; {self.hint}" if self.hint else text
+
+    def __str__(self) -> str:
+        return self.message
+
+    def __reduce__(self):  # picklable across worker processes despite keyword-only arguments
+        return _rebuild, (type(self), self.what, self.path, self.field, self.hint)
+
+
+def _rebuild(cls, what, path, field, hint):
+    return cls(what, path=path, field=field, hint=hint)
+
+
+class ConfigError(BEVLabError):
+    """A bad option value (found when the configuration is parsed or its classes are built, before any data
+    is read); ``field`` is the option's name."""
+
+
+class DataError(BEVLabError):
+    """Data on disk that is missing, malformed or inconsistent; ``path`` is the file."""
+
+
+class BadSampleError(DataError):
+    """One training or evaluation sample cannot be loaded (a data module's ``on_bad_sample`` policy decides
+    whether that stops the run or skips the sample)."""
+
+
+class WriteError(BEVLabError, OSError):
+    """A file could not be written (disk full, no permission); nothing partial is left behind. Also an
+    ``OSError``, like the error it replaces."""
+
+
+class NonFiniteLossError(BEVLabError):
+    """The training loss became NaN or infinite; the run stops before the bad step changes the weights."""
+
+
+def write_error(
+    path: str | Path, err: OSError, rerun: str = "rerun the same command to resume"
+) -> WriteError:
+    """A :class:`WriteError` for an ``OSError`` raised while writing ``path`` (disk full, permission, ...)."""
+    reason = {
+        errno.ENOSPC: "the disk is full",
+        errno.EDQUOT: "the disk quota is exceeded",
+        errno.EACCES: "permission denied",
+        errno.EPERM: "operation not permitted",
+        errno.EROFS: "the file system is read-only",
+    }.get(err.errno or -1, err.strerror or str(err))
+    if err.errno in (errno.ENOSPC, errno.EDQUOT):
+        todo = f"free space (or choose another output folder), then {rerun}"
+    elif err.errno in (errno.EACCES, errno.EPERM, errno.EROFS):
+        todo = f"make {Path(path).parent} writable (or choose another output folder), then {rerun}"
+    else:
+        todo = rerun
+    return WriteError(f"cannot write ({reason}); no partial file was left", path=path, hint=todo)
+
+
+__all__ = [
+    "BEVLabError",
+    "BadSampleError",
+    "ConfigError",
+    "DataError",
+    "NonFiniteLossError",
+    "WriteError",
+    "write_error",
+]
