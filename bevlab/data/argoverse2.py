@@ -180,7 +180,7 @@ class Argoverse2DataModule(ClipDataModule):
         if not folder.is_dir():
             raise ValueError(f"labels {folder} do not exist: run '{self._command(stage)}'")
         manifest = check_label_manifest(
-            folder, "argoverse2", stage, self.grid, self.camera, self._command(stage)
+            folder, "argoverse2", stage, self.grid, self.camera, self._command(stage), self.layout
         )
         if manifest.formats.get("pon", {}).get("classes") != list(self.layout.pon_classes):
             raise ValueError(f"labels {folder} use other classes than {self.layout.pon_classes}")

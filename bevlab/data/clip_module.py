@@ -20,9 +20,17 @@ from torch.utils.data import DataLoader
 from bevlab.data.base import BEVDataModule
 from bevlab.data.clip_dataset import BadSamplePolicy, ClipDataset
 from bevlab.data.clips import ClipSampler
-from bevlab.data.labels.manifest import MANIFEST, Manifest, read_manifest, read_stats, total_stats
+from bevlab.data.labels.manifest import (
+    GENERATOR_VERSION,
+    MANIFEST,
+    Manifest,
+    file_formats,
+    read_manifest,
+    read_stats,
+    total_stats,
+)
 from bevlab.data.protocol import NUSCENES_LAYOUT, OCCLUSION, LabelLayout
-from bevlab.errors import ConfigError
+from bevlab.errors import ConfigError, DataError
 from bevlab.geometry import BEVGrid
 
 log = logging.getLogger("bevlab.data")
@@ -60,24 +68,41 @@ def resolve_classes(
 
 
 def check_label_manifest(
-    folder: Path, dataset: str, version: str, grid: BEVGrid, camera: str, command: str
+    folder: Path,
+    dataset: str,
+    version: str,
+    grid: BEVGrid,
+    camera: str,
+    command: str,
+    layout: LabelLayout = NUSCENES_LAYOUT,
 ) -> Manifest:
     """The manifest of a ``bevlab prepare`` folder, checked against what a data module reads from it; errors
     name the folder and end with the ``command`` that makes fitting labels."""
     manifest = read_manifest(folder)
+    path = folder / MANIFEST
+    todo = f"run '{command}'"
+    relabel = f"label the data again into a new folder: '{command}'"
     if manifest is None:
-        raise ValueError(f"labels {folder} has no {MANIFEST}: run '{command}'")
-    if manifest.dataset != dataset:
-        raise ValueError(f"labels {folder} were made for {manifest.dataset}, not {dataset}: run '{command}'")
-    if manifest.dataset_version != version:
-        raise ValueError(
-            f"labels {folder} were made for {manifest.dataset_version}, not version {version}: "
-            f"run '{command}'"
-        )
-    if manifest.grid != grid:
-        raise ValueError(f"labels {folder} use grid {manifest.grid}, not {grid}")
+        raise DataError("no label manifest: this is not a 'bevlab prepare' folder", path=path, hint=todo)
+    problems = [
+        ("dataset", manifest.dataset, dataset, todo),
+        ("dataset_version", manifest.dataset_version, version, todo),
+        ("generator_version", manifest.generator_version, GENERATOR_VERSION, relabel),
+        ("grid", manifest.grid, grid, relabel),
+        ("formats", manifest.formats, file_formats(layout), relabel),
+    ]
+    for name, found, wanted, hint in problems:
+        if found != wanted:
+            raise DataError(
+                f"the labels were made with {name} {found!r}; this bevlab needs {wanted!r}",
+                path=path,
+                field=name,
+                hint=hint,
+            )
     if camera not in manifest.cameras:
-        raise ValueError(f"labels {folder} hold cameras {manifest.cameras}, not {camera}: run '{command}'")
+        raise DataError(
+            f"the labels hold cameras {manifest.cameras}, not {camera}", path=path, field="cameras", hint=todo
+        )
     if not manifest.complete:
         log.warning(
             "labels %s: the last 'bevlab prepare' run did not finish; missing files are errors", folder

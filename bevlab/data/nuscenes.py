@@ -198,11 +198,16 @@ class NuScenesDataModule(ClipDataModule):
             prepare_nuscenes(self.dataroot, self.version, self.labels_dir, cameras=[self.camera])
 
     def _label_format(self) -> str:
+        from bevlab.data.labels.nuscenes import check_dataroot
+
+        check_dataroot(self.dataroot, self.version)
         if not self.labels_dir.is_dir():
-            raise ValueError(
-                f"labels {self.labels_dir} do not exist: run 'bevlab prepare nuscenes "
-                f"--dataroot {self.dataroot} --version {self.version} --out {self.labels_dir} "
-                f"--cameras {self.camera}'"
+            raise DataError(
+                "the label folder does not exist",
+                path=self.labels_dir,
+                field="labels",
+                hint=f"run 'bevlab prepare nuscenes --dataroot {self.dataroot} --version {self.version} "
+                f"--out {self.labels_dir} --cameras {self.camera}'",
             )
         fmt = detect_label_format(self.labels_dir) if self.label_format == "auto" else self.label_format
         if fmt == "bevlab":

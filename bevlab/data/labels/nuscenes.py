@@ -51,15 +51,8 @@ LIDAR = "LIDAR_TOP"
 
 
 # ------------------------------------------------------------------------------------------- devkit access
-def load_nuscenes(dataroot: str | Path, version: str):
-    """``NuScenes(version, dataroot)`` without its chatter; a missing dataroot, version folder or table, a
-    table that does not parse and a record that refers to a missing one are :class:`DataError` naming the
-    file."""
-    import json
-    import traceback
-
-    from nuscenes import NuScenes
-
+def check_dataroot(dataroot: str | Path, version: str) -> None:
+    """A :class:`DataError` naming the option when the dataroot or its version folder does not exist."""
     root = Path(dataroot)
     if not root.is_dir():
         raise DataError(
@@ -73,6 +66,19 @@ def load_nuscenes(dataroot: str | Path, version: str):
             "no such table folder in the dataroot", path=table_root, field="version",
             hint=f"the versions there are: {', '.join(found)}" if found else "check the dataroot and version",
         )  # fmt: skip
+
+
+def load_nuscenes(dataroot: str | Path, version: str):
+    """``NuScenes(version, dataroot)`` without its chatter; a missing dataroot, version folder or table, a
+    table that does not parse and a record that refers to a missing one are :class:`DataError` naming the
+    file."""
+    import json
+    import traceback
+
+    from nuscenes import NuScenes
+
+    check_dataroot(dataroot, version)
+    table_root = Path(dataroot) / version
     hint = "re-extract the dataset's metadata archive (the tables must come from one release)"
     try:
         return NuScenes(version=version, dataroot=str(dataroot), verbose=False)
