@@ -17,7 +17,7 @@ from typing import Literal
 import cv2
 import numpy as np
 import torch
-from torch.utils.data import Dataset
+from torch.utils.data import Dataset, Sampler
 
 from bevlab.data.clips import ClipSampler
 from bevlab.data.labels.reader import LabelReader
@@ -129,6 +129,26 @@ def load_image(
     return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
 
 
+class EpochShuffle(Sampler):
+    """Shuffled ``(index, seed)`` pairs that depend only on ``seed`` and the epoch (Lightning calls
+    ``set_epoch``): a run resumed from an end-of-epoch checkpoint sees the same clips, gaps and jitter as an
+    uninterrupted one, with any number of workers."""
+
+    def __init__(self, size: int, seed: int) -> None:
+        self.size, self.seed, self.epoch = size, int(seed), 0
+
+    def set_epoch(self, epoch: int) -> None:
+        self.epoch = int(epoch)
+
+    def __len__(self) -> int:
+        return self.size
+
+    def __iter__(self):
+        base = (self.seed * 1_000_003 + self.epoch) % 2**62
+        order = torch.randperm(self.size, generator=torch.Generator().manual_seed(base)).tolist()
+        return iter([(i, (base * 1_000_033 + i) % 2**62) for i in order])
+
+
 class ClipDataset(Dataset):
     """Clips of one split: item ``i`` is the clip whose reference is the ``i``-th frame (scene order).
 
@@ -172,10 +192,18 @@ class ClipDataset(Dataset):
     def __len__(self) -> int:
         return len(self.items)
 
-    def __getitem__(self, index: int) -> dict:
-        """The clip of ``index``. A sample that cannot be loaded (:class:`~bevlab.errors.BadSampleError`)
-        raises (``on_bad_sample="fail"``) or is replaced by the next good one with a warning; then the
-        sample's ``skipped`` entry counts the bad samples it replaces (the task sums them per epoch)."""
+    def __getitem__(self, index: int | tuple[int, int]) -> dict:
+        """The clip of ``index``; ``(index, seed)`` (from :class:`EpochShuffle`) draws its random gaps and
+        jitter from ``seed`` alone, so that a run resumed at an epoch sees the same clips.
+
+        A sample that cannot be loaded (:class:`~bevlab.errors.BadSampleError`) raises
+        (``on_bad_sample="fail"``) or is replaced by the next good one with a warning; then the sample's
+        ``skipped`` entry counts the bad samples it replaces (the task sums them per epoch)."""
+        if isinstance(index, tuple):
+            index, seed = index
+            with torch.random.fork_rng(devices=[]):
+                torch.manual_seed(seed)
+                return self[index]
         if self.on_bad_sample == "fail":
             return self.load(index)
         for skipped in range(MAX_CONSECUTIVE_SKIPS):
@@ -249,4 +277,4 @@ class ClipDataset(Dataset):
         return warped[:, :-1], hit & warped[:, -1:]
 
 
-__all__ = ["ClipDataset", "FrameRecord", "KeyframeRecord", "load_image", "undistort"]
+__all__ = ["ClipDataset", "EpochShuffle", "FrameRecord", "KeyframeRecord", "load_image", "undistort"]

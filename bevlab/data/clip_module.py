@@ -18,7 +18,7 @@ import torch
 from torch.utils.data import DataLoader
 
 from bevlab.data.base import BEVDataModule
-from bevlab.data.clip_dataset import BadSamplePolicy, ClipDataset
+from bevlab.data.clip_dataset import BadSamplePolicy, ClipDataset, EpochShuffle
 from bevlab.data.clips import ClipSampler
 from bevlab.data.labels.manifest import (
     GENERATOR_VERSION,
@@ -182,10 +182,13 @@ class ClipDataModule(BEVDataModule, metaclass=ABCMeta):
         return self._datasets[stage]
 
     def _loader(self, stage: str, shuffle: bool) -> DataLoader:
+        dataset = self.dataset(stage)
+        # shuffled by (torch's seed, epoch): resuming at an epoch continues with the same data
+        sampler = EpochShuffle(len(dataset), torch.initial_seed()) if shuffle else None
         return DataLoader(
-            self.dataset(stage),
+            dataset,
             batch_size=self.batch_size,
-            shuffle=shuffle,
+            sampler=sampler,
             num_workers=self.num_workers,
             pin_memory=self.pin_memory,
             persistent_workers=self.num_workers > 0,

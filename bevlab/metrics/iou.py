@@ -29,6 +29,7 @@ from bevlab.data.protocol import (
     PON_STATIC_CLASSES,
     STATIC_CLASSES,
 )
+from bevlab.errors import ConfigError
 
 SETTINGS = ("visible", "fov")
 MEAN_GROUPS: dict[str, tuple[str, ...]] = {
@@ -49,16 +50,22 @@ def class_thresholds(
     if isinstance(thresholds, Mapping):
         unknown = sorted(set(thresholds) - set(names))
         if unknown:
-            raise ValueError(f"thresholds: unknown classes {unknown}; the classes are {list(names)}")
+            raise ConfigError(
+                f"classes {unknown} are not classes of the data module, which gives {list(names)}",
+                field="thresholds",
+            )
         values = [float(thresholds.get(n, 0.5)) for n in names]
     elif isinstance(thresholds, (int, float)):
         values = [float(thresholds)] * len(names)
     else:
         values = [float(v) for v in thresholds]
         if len(values) != len(names):
-            raise ValueError(f"thresholds: {len(values)} values for {len(names)} classes {list(names)}")
+            raise ConfigError(
+                f"{len(values)} values for the data module's {len(names)} classes {list(names)}",
+                field="thresholds",
+            )
     if not all(0.0 < v < 1.0 for v in values):
-        raise ValueError(f"thresholds must lie in (0, 1), got {values}")
+        raise ConfigError(f"must lie in (0, 1), got {values}", field="thresholds")
     return torch.tensor(values)
 
 

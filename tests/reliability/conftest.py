@@ -55,3 +55,46 @@ def data_module(root: Path, **kwargs):
     )
     args.update(kwargs)
     return NuScenesDataModule(**args)
+
+
+TINY_MODEL = {
+    "class_path": "bevlab.tasks.BEVSegmentationTask",
+    "init_args": {
+        "backbone": {"class_path": "bevlab.models.ResNetBackbone",
+                     "init_args": {"stages": 2, "out_channels": 16, "weights": None}},
+        "image_branch": {"class_path": "bevlab.models.StaticObjectImageBranch", "init_args": {"channels": 8}},
+        "bev_decoder": {"class_path": "bevlab.models.ResidualBEVDecoder",
+                        "init_args": {"channels": 16, "blocks": 1, "up_channels": 8}},
+        "margins": [2.0, 2.0, 2.0],
+        "val_images": 0,
+        "optimizer": {"class_path": "torch.optim.SGD", "init_args": {"lr": 0.01, "momentum": 0.9}},
+        "lr_scheduler": {"class_path": "torch.optim.lr_scheduler.StepLR", "init_args": {"step_size": 1}},
+    },
+}  # fmt: skip
+
+
+def fit_config(tmp_path: Path, root: Path, trainer: dict | None = None, **data_args) -> list[str]:
+    """``--config <file>`` for a tiny CPU run of ``TINY_MODEL`` on the dataset at ``root`` (checkpoints and
+    logs under ``tmp_path/run``)."""
+    import yaml
+
+    init_args = dict(
+        dataroot=str(root), version=VERSION, train_scenes=SCENES[:1], val_scenes=SCENES[1:],
+        image_size=[32, 48], train_num_frames=2, train_ref_index=1, train_gap=[1, 2], eval_num_frames=2,
+        eval_ref_index=1, eval_gap=[1, 1], batch_size=1, num_workers=0,
+    )  # fmt: skip
+    init_args.update(data_args)
+    config = {
+        "seed_everything": 0,
+        "trainer": {
+            "accelerator": "cpu", "devices": 1, "precision": "32-true", "logger": False,
+            "enable_progress_bar": False, "enable_model_summary": False, "num_sanity_val_steps": 0,
+            "default_root_dir": str(tmp_path / "run"), "max_epochs": 1, "limit_val_batches": 1,
+            **(trainer or {}),
+        },
+        "data": {"class_path": "bevlab.data.nuscenes.NuScenesDataModule", "init_args": init_args},
+        "model": TINY_MODEL,
+    }  # fmt: skip
+    path = tmp_path / "config.yaml"
+    path.write_text(yaml.safe_dump(config))
+    return ["--config", str(path)]
