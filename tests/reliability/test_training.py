@@ -44,7 +44,8 @@ def _assert_same_training_state(a: dict, b: dict) -> None:
     for key in a["state_dict"]:
         assert torch.equal(a["state_dict"][key], b["state_dict"][key]), key
     assert a["lr_schedulers"] == b["lr_schedulers"]
-    for sa, sb in zip(a["optimizer_states"][0]["state"].values(), b["optimizer_states"][0]["state"].values()):
+    states = (a["optimizer_states"][0]["state"].values(), b["optimizer_states"][0]["state"].values())
+    for sa, sb in zip(*states, strict=True):
         assert torch.equal(sa["momentum_buffer"], sb["momentum_buffer"])
 
 
@@ -116,4 +117,5 @@ def test_skipped_samples_are_summed_at_the_end_of_the_epoch(data, tmp_path, poli
     with caplog.at_level(logging.WARNING, logger="bevlab"):
         _fit(fit_config(tmp_path, data, {"max_epochs": 1, "limit_val_batches": 0}, on_bad_sample=policy))
     assert "skipping bad sample" in caplog.text and str(image.absolute()) in caplog.text
-    assert "train epoch 0: " in caplog.text and "bad sample(s) were skipped (on_bad_sample=skip)" in caplog.text
+    assert "train epoch 0: " in caplog.text
+    assert "bad sample(s) were skipped (on_bad_sample=skip)" in caplog.text
