@@ -34,8 +34,20 @@ def _atomic(path: Path, write) -> None:
         raise
 
 
+def remove_stale_temp_files(folder: Path) -> int:
+    """Delete the temp files a killed run left under ``folder`` (only names :func:`_temp` makes)."""
+    stale = [p for p in Path(folder).rglob(".*.tmp*") if p.name.rsplit(".tmp", 1)[1].isdigit()]
+    for p in stale:
+        p.unlink(missing_ok=True)
+    return len(stale)
+
+
 def write_bytes(path: Path, data: bytes) -> None:
-    _atomic(path, lambda tmp: tmp.write_bytes(data))
+    def write(tmp: Path) -> None:
+        with open(tmp, "wb") as f:
+            f.write(data)
+
+    _atomic(path, write)
 
 
 def write_json(path: Path, obj: Any, indent: int | None = 0) -> None:

@@ -14,7 +14,7 @@ import multiprocessing as mp
 from pathlib import Path
 from typing import Any, Literal
 
-from bevlab.data.synth.io import write_json
+from bevlab.data.synth.io import remove_stale_temp_files, write_json
 from bevlab.data.synth.presets import SynthParams, resolve_params
 from bevlab.data.synth.world import World
 from bevlab.errors import BEVLabError
@@ -109,6 +109,8 @@ def _run_scene(args: tuple[str, int, str]) -> tuple[int, Any]:
         from bevlab.data.synth.av2_writer import write_scene
     try:
         result = write_scene(world, index, root)
+    except BEVLabError:  # already names the file and what to do
+        raise
     except Exception as e:  # name the scene; keep the cause
         raise RuntimeError(f"synth: scene {world.scenes[index].name} failed: {e}") from e
     write_json(state, result, indent=None)
@@ -159,6 +161,7 @@ def generate(
     if manifest is not None and manifest.get("complete"):
         return out
     out.mkdir(parents=True, exist_ok=True)
+    remove_stale_temp_files(out)  # a killed run's half-written files
     write_json(
         out / MANIFEST,
         {**identity, "preset": preset if isinstance(preset, str) else None, "complete": False},
