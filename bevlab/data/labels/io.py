@@ -13,6 +13,7 @@ import numpy as np
 from bevlab.errors import BadSampleError, write_error
 
 TEMP_SUFFIX = ".tmp"
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 RELABEL = (
     "rerun the 'bevlab prepare' command that made this label folder (it keeps valid files and rewrites "
     "missing or invalid ones)"
@@ -86,8 +87,13 @@ def read_label(path: str | Path, shape: tuple[int, int] | None = None) -> np.nda
         path = Path(path)
         if not path.exists():
             raise BadSampleError("label file does not exist", path=path, hint=RELABEL)
-        raw = cv2.imread(str(path), cv2.IMREAD_UNCHANGED) if path.is_file() else None
-        found = "a file that does not decode" if raw is None else f"{raw.dtype} {raw.shape}"
+        data = path.read_bytes() if path.is_file() else b""
+        if not _is_png16(data, None):
+            found = "a file that is not a complete 16-bit greyscale PNG (cut short, corrupt or 8-bit)"
+        elif not _is_png16(data, shape):
+            found = f"{int.from_bytes(data[20:24], 'big')} x {int.from_bytes(data[16:20], 'big')} cells"
+        else:
+            found = "a file that does not decode"
         want = f"uint16 {tuple(shape)}" if shape else "a 16-bit greyscale PNG"
         raise BadSampleError(f"not a valid label: expected {want}, found {found}", path=path, hint=RELABEL)
     return label
@@ -97,7 +103,10 @@ def try_read_label(path: str | Path, shape: tuple[int, int] | None = None) -> np
     """Like :func:`read_label` but returns ``None`` for a missing or invalid file."""
     if not Path(path).is_file():
         return None
-    raw = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    data = Path(path).read_bytes()
+    if not _is_png16(data, shape):  # checked first: OpenCV takes seconds on some corrupt chunk lengths
+        return None
+    raw = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
     if raw is None or raw.ndim != 2:
         return None
     if raw.dtype != np.uint16:
@@ -106,3 +115,21 @@ def try_read_label(path: str | Path, shape: tuple[int, int] | None = None) -> np
     if shape is not None and raw.shape != tuple(shape):
         return None
     return raw
+
+
+def _is_png16(data: bytes, shape: tuple[int, int] | None) -> bool:
+    """A PNG whose header says 16-bit greyscale (of ``shape``) and whose chunks all fit in the file."""
+    if len(data) < 33 or data[:8] != PNG_SIGNATURE or data[8:16] != b"\x00\x00\x00\rIHDR":
+        return False
+    width, height = int.from_bytes(data[16:20], "big"), int.from_bytes(data[20:24], "big")
+    if data[24] != 16 or data[25] != 0 or (shape is not None and (height, width) != tuple(shape)):
+        return False
+    pos = 8
+    while pos + 12 <= len(data):
+        length = int.from_bytes(data[pos : pos + 4], "big")
+        if pos + 12 + length > len(data):
+            return False
+        if data[pos + 4 : pos + 8] == b"IEND":
+            return True
+        pos += 12 + length
+    return False
