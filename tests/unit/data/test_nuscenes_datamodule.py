@@ -13,6 +13,7 @@ from bevlab.data.batch import TENSOR_KEYS
 from bevlab.data.labels.nuscenes import prepare_nuscenes, read_camera_labels
 from bevlab.data.protocol import BIT_FOV, BIT_OCCLUDED, BIT_UNMAPPED, STATIC_CLASSES, decode_bits
 from bevlab.geometry import scale_intrinsics
+from bevlab.testing import check_datamodule
 from tests.nuscenes_builder import Box, Frame, Scene, intrinsics, tok, write_dataset
 
 HW = (90, 160)
@@ -83,6 +84,11 @@ def test_batch_contract(dataset):
     # K of the resized image
     k_expected = scale_intrinsics(torch.from_numpy(intrinsics(HW)), HW, (61, 97))
     torch.testing.assert_close(batch["intrinsics"][0, 0], k_expected)
+
+
+def test_the_datamodule_contract(dataset):
+    check_datamodule(module(dataset, image_label_stride=3), loaders=("train", "val", "test"))
+    check_datamodule(module(dataset, classes="static_object"), loaders=("val",))
 
 
 def test_reference_labels_and_masks_are_the_files(dataset):

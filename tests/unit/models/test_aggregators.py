@@ -1,4 +1,4 @@
-"""Temporal aggregators: symmetric, correct for signed features and for cells that no frame sees."""
+"""Temporal aggregators: the values of max and mean by hand, duplicates, and the contract for any draw."""
 
 from __future__ import annotations
 
@@ -9,8 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from bevlab.models import MaskedMax, MaskedMean, ReferenceOnly
-
-AGGREGATORS = [MaskedMax, MaskedMean]
+from bevlab.testing import check_aggregator
 
 
 @st.composite
@@ -25,14 +24,6 @@ def clips(draw, max_frames: int = 5):
     mask = torch.rand(b, t, 1, h, w, generator=g) < draw(st.floats(0.0, 1.0))
     perm = torch.randperm(t, generator=g)
     return x, mask, perm
-
-
-@settings(max_examples=60, deadline=None)
-@given(clips())
-def test_invariant_to_frame_order(clip):
-    x, mask, perm = clip
-    for agg in (MaskedMax(), MaskedMean()):
-        assert torch.allclose(agg(x, mask), agg(x[:, perm], mask[:, perm]), rtol=0, atol=1e-12)
 
 
 @settings(max_examples=60, deadline=None)
@@ -72,23 +63,11 @@ def test_max_is_the_maximum_over_the_frames_that_see_each_cell(clip):
     assert torch.equal(out[~seen], torch.zeros_like(out[~seen]))
 
 
-@pytest.mark.parametrize("agg", AGGREGATORS)
-def test_cell_outside_every_fov_gets_nothing(agg):
-    x = torch.full((1, 3, 2, 2, 2), 1e6)
-    x[0, 1] = -1e6
-    mask = torch.ones(1, 3, 1, 2, 2, dtype=torch.bool)
-    mask[0, :, 0, 1, 1] = False
-    out = agg()(x, mask)
-    assert torch.equal(out[0, :, 1, 1], torch.zeros(2))
-
-
-@pytest.mark.parametrize("agg", AGGREGATORS)
-def test_gradients_flow_only_into_seen_frames(agg):
-    x = torch.randn(1, 3, 2, 4, 4, requires_grad=True)
-    mask = torch.rand(1, 3, 1, 4, 4) < 0.5
-    agg()(x, mask).sum().backward()
-    assert torch.isfinite(x.grad).all()
-    assert torch.equal(x.grad[~mask.expand_as(x)], torch.zeros_like(x.grad[~mask.expand_as(x)]))
+@settings(max_examples=30, deadline=None)
+@given(st.sampled_from([MaskedMax, MaskedMean]), st.integers(0, 2**31 - 1), st.integers(1, 4))
+def test_the_contract_holds_for_any_draw(agg, seed, channels):
+    """The generic rules (shapes, symmetry, masking, gradients) are bevlab.testing.check_aggregator's."""
+    check_aggregator(agg, channels, seed=seed, frames=(1, 4))
 
 
 def test_reference_only_takes_one_frame():

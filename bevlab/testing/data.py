@@ -1,4 +1,4 @@
-"""Test helpers for bevlab and for plugin authors: contract-exact batches and a tiny learnable data module.
+"""Test data for bevlab and for plugin authors: contract-exact batches and a tiny learnable data module.
 
 - :func:`random_clip`: a batch that follows :mod:`bevlab.data.batch` exactly (keys, dtypes, shapes), with
   plausible forward cameras on a moving ego car, random BEV labels and masks from the geometry core; for
@@ -406,6 +406,7 @@ class WarpedWorldDataModule(BEVDataModule):
         self.static_classes = tuple(static_classes)
         self.object_classes = tuple(object_classes)
         self.predict_occlusion = predict_occlusion
+        self.image_label_stride = image_label_stride
         self.train_clips, self.val_clips, self.batch_size = train_clips, val_clips, batch_size
         self.val_on_train = val_on_train
         self._datasets: dict[str, WarpedWorldDataset] = {}

@@ -1,4 +1,4 @@
-"""bevlab.testing: contract-exact batches and a warped world whose pictures agree with its labels."""
+"""bevlab.testing.data: contract-exact batches and a warped world whose pictures agree with its labels."""
 
 from __future__ import annotations
 
@@ -6,55 +6,31 @@ import numpy as np
 import pytest
 import torch
 
-from bevlab.data.batch import TENSOR_KEYS, Clip
+from bevlab.data.batch import Clip
 from bevlab.data.protocol import OCCLUSION, STATIC_CLASSES
 from bevlab.geometry import BEVGrid
-from bevlab.testing import _COLOURS, WarpedWorldDataModule, random_clip, warped_world_clip
-
-DTYPES = {
-    "images": torch.float32,
-    "intrinsics": torch.float64,
-    "world_from_cam": torch.float64,
-    "ref_index": torch.int64,
-    "labels": torch.bool,
-    "fov": torch.bool,
-    "visible": torch.bool,
-    "valid": torch.bool,
-    "image_labels": torch.bool,
-    "image_mask": torch.bool,
-}
+from bevlab.testing import (
+    WarpedWorldDataModule,
+    check_batch,
+    check_datamodule,
+    random_clip,
+    warped_world_clip,
+)
+from bevlab.testing.data import _COLOURS
 
 
-def check_contract(batch: dict, b: int, t: int, k: int, image_hw, grid: BEVGrid, stride: int = 4) -> None:
-    assert set(batch) == set(Clip.__annotations__) and set(TENSOR_KEYS) <= set(batch)
-    for key, dtype in DTYPES.items():
-        assert batch[key].dtype == dtype, key
-    h, w = image_hw
-    ih, iw = -(-h // stride), -(-w // stride)
-    shapes = {
-        "images": (b, t, 3, h, w),
-        "intrinsics": (b, t, 3, 3),
-        "world_from_cam": (b, t, 4, 4),
-        "ref_index": (b,),
-        "labels": (b, k, *grid.shape),
-        "fov": (b, *grid.shape),
-        "visible": (b, *grid.shape),
-        "valid": (b, *grid.shape),
-        "image_labels": (b, t, k, ih, iw),
-        "image_mask": (b, t, 1, ih, iw),
-    }
-    for key, shape in shapes.items():
-        assert tuple(batch[key].shape) == shape, key
-    assert len(batch["token"]) == b and len(batch["scene"]) == b
-    assert 0 <= int(batch["images"].min()) and float(batch["images"].max()) <= 1
-    assert not (batch["visible"] & ~batch["fov"]).any()
+def check_contract(batch: dict, b: int, t: int, class_names, image_hw, grid: BEVGrid) -> None:
+    """The contract checker, the exact key set and the sizes asked for."""
+    check_batch(batch, class_names, grid, image_label_stride=4)
+    assert set(batch) == set(Clip.__annotations__)
+    assert tuple(batch["images"].shape) == (b, t, 3, *image_hw)
 
 
 def test_random_clip_follows_the_batch_contract():
     names = (*STATIC_CLASSES, OCCLUSION)
     grid = BEVGrid(-10.0, 10.0, 1.0, 21.0, 0.5)
     batch = random_clip(3, 4, (37, 61), grid, names, seed=1)
-    check_contract(batch, 3, 4, len(names), (37, 61), grid)
+    check_contract(batch, 3, 4, names, (37, 61), grid)
     occ = batch["labels"][:, -1]
     assert torch.equal(occ, batch["fov"] & ~batch["visible"])  # the occlusion channel is fov & occluded
     assert (
@@ -114,7 +90,8 @@ def test_warped_world_data_module():
         OCCLUSION,
     )
     batch = next(iter(dm.val_dataloader()))
-    check_contract(batch, 2, 2, 7, (40, 64), grid)
+    check_contract(batch, 2, 2, dm.class_names, (40, 64), grid)
+    check_datamodule(dm, loaders=("train", "val", "test", "predict"))
     freq = dm.class_frequencies()
     assert list(freq) == list(dm.class_names) and 0.2 < freq["drivable_area"] < 0.9 and freq[OCCLUSION] == 0
     again = next(
