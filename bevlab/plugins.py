@@ -16,11 +16,13 @@ A plugin that fails to import is skipped with a one-line warning naming it and i
 
 from __future__ import annotations
 
+import difflib
 import importlib
 import inspect
 import logging
 import os
 import sys
+from collections.abc import Sequence
 from dataclasses import dataclass
 from importlib.metadata import entry_points, packages_distributions
 
@@ -151,23 +153,39 @@ def _subclasses(base: type) -> list[type]:
     ]
 
 
-def resolvable_classes() -> dict[str, list[ComponentInfo]]:
-    """The concrete classes that resolve for every extension point, with their origin package."""
+def components_of(base: type) -> list[ComponentInfo]:
+    """The concrete classes that resolve as ``base`` (built-ins first), with their origin package."""
     load_builtins()
     plugins = load_plugins()
     plugin_modules = {p.module: p.distribution for p in plugins.values() if p.error is None}
-    table: dict[str, list[ComponentInfo]] = {}
-    for point, base in extension_points().items():
-        classes = _subclasses(base)
-        names = [c.__name__ for c in classes]
-        infos = [
-            ComponentInfo(
-                name=c.__name__,
-                class_path=f"{c.__module__}.{c.__qualname__}",
-                origin=_origin(c, plugin_modules),
-                ambiguous=names.count(c.__name__) > 1,
-            )
-            for c in classes
-        ]
-        table[point] = sorted(infos, key=lambda i: (i.origin != "bevlab", i.name, i.class_path))
-    return table
+    classes = _subclasses(base)
+    names = [c.__name__ for c in classes]
+    infos = [
+        ComponentInfo(
+            name=c.__name__,
+            class_path=f"{c.__module__}.{c.__qualname__}",
+            origin=_origin(c, plugin_modules),
+            ambiguous=names.count(c.__name__) > 1,
+        )
+        for c in classes
+    ]
+    return sorted(infos, key=lambda i: (i.origin != "bevlab", i.name, i.class_path))
+
+
+def resolvable_classes() -> dict[str, list[ComponentInfo]]:
+    """The concrete classes that resolve for every extension point, with their origin package."""
+    return {point: components_of(base) for point, base in extension_points().items()}
+
+
+def close_matches(value: str, components: Sequence[ComponentInfo], n: int = 3) -> list[ComponentInfo]:
+    """The components whose short name or class path is closest to ``value`` (``difflib``, best first)."""
+    short = value.rsplit(".", 1)[-1]
+    by_key: dict[str, ComponentInfo] = {}
+    for info in components:
+        by_key.setdefault(info.name.lower(), info)
+        by_key.setdefault(info.class_path.lower(), info)
+    keys = difflib.get_close_matches(short.lower(), list(by_key), n=n, cutoff=0.6)
+    keys += difflib.get_close_matches(value.lower(), list(by_key), n=n, cutoff=0.6)
+    found = list(dict.fromkeys(by_key[k] for k in keys))
+    similarity = lambda i: difflib.SequenceMatcher(None, short.lower(), i.name.lower()).ratio()  # noqa: E731
+    return sorted(found, key=similarity, reverse=True)[:n]

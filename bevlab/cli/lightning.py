@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import os
 import sys
 from collections.abc import Sequence
 from typing import Any
 
+import lightning as L
 from lightning.pytorch.cli import LightningArgumentParser, LightningCLI
 
+from bevlab.cli.class_paths import find_unresolved, format_unresolved
 from bevlab.data.base import BEVDataModule
 
 DATA_LINKS: dict[str, str] = {
@@ -40,6 +43,33 @@ def _data_attribute(name: str):
 
     get.__name__ = f"data_{name}"
     return get
+
+
+COMPONENT_ROOTS: dict[str, type] = {"model": L.LightningModule, "data": BEVDataModule}
+"""Top-level options whose ``class_path`` (and nested components) :mod:`bevlab.cli.class_paths` checks."""
+
+
+class BEVLabArgumentParser(LightningArgumentParser):
+    """LightningCLI's parser with one clear message (exit code 2) for a ``class_path`` that no installed
+    package provides, instead of jsonargparse's nested union error."""
+
+    invocation: tuple[list[str], str] | None = None
+    """The command line and working directory of the parse (jsonargparse changes directory into the config
+    files it reads)."""
+
+    def parse_args(self, args: Sequence[str] | None = None, *pos: Any, **kwargs: Any):
+        self.invocation = (list(sys.argv[1:] if args is None else args), os.getcwd())
+        return super().parse_args(args, *pos, **kwargs)
+
+    def error(self, message: str, ex: Exception | None = None):
+        if self.exit_on_error:
+            args, cwd = self.invocation or (sys.argv[1:], os.getcwd())
+            unresolved = [u for u in find_unresolved(args, COMPONENT_ROOTS, cwd) if u.value in message]
+            if unresolved:
+                self._logger.error(message)
+                sys.stderr.write(format_unresolved(unresolved, prog="bevlab"))
+                raise SystemExit(2)
+        super().error(message, ex)
 
 
 class BEVLabCLI(LightningCLI):
@@ -78,6 +108,7 @@ def run_lightning_cli(args: Sequence[str] | None, run: bool = True) -> BEVLabCLI
             subclass_mode_model=True,
             subclass_mode_data=True,
             save_config_kwargs={"overwrite": True},
+            parser_class=BEVLabArgumentParser,
             parser_kwargs={"prog": "bevlab", "default_env": True, "env_prefix": "BEVLAB"},
             run=run,
         )
