@@ -17,12 +17,13 @@ A plugin that fails to import is skipped with a one-line warning naming it and i
 from __future__ import annotations
 
 import difflib
+import functools
 import importlib
 import inspect
 import logging
 import os
 import sys
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from importlib.metadata import entry_points, packages_distributions
 
@@ -122,13 +123,18 @@ def extension_points() -> dict[str, type]:
     return points
 
 
+@functools.lru_cache(maxsize=1)
+def _packages_distributions() -> Mapping[str, list[str]]:
+    return packages_distributions()  # scans every installed distribution: once per process
+
+
 def _origin(cls: type, plugin_modules: dict[str, str]) -> str:
     module = cls.__module__
     for plugin_module, dist in plugin_modules.items():
         if module == plugin_module or module.startswith(plugin_module.rsplit(".", 1)[0] + "."):
             return dist
     top = module.split(".", 1)[0]
-    dists = packages_distributions().get(top)
+    dists = _packages_distributions().get(top)
     return dists[0] if dists else top
 
 

@@ -6,11 +6,6 @@ import os
 from pathlib import Path
 
 import pytest
-import torch
-
-# CI and our machines run the suite on 2 shared cores: intra-op threads would oversubscribe them (a tiny
-# training step goes from 0.1 s to seconds under load). BEVLAB_TEST_THREADS overrides.
-torch.set_num_threads(int(os.environ.get("BEVLAB_TEST_THREADS", "1")))
 
 REPO = Path(__file__).resolve().parents[1]
 FIXTURES = Path(os.environ.get("BEVLAB_FIXTURES", REPO.parent / "shared" / "fixtures"))
