@@ -54,7 +54,7 @@ def test_a_class_of_a_package_that_is_not_installed_lists_what_resolves(tmp_path
     overlay = _overlay(tmp_path, _component("backbone", "bevlab_vit.VisionTransformer"))
     err = _fails(["--config", overlay], capsys)
     assert "option model.init_args.backbone: no installed package provides the class" in err
-    assert "The backbones that resolve: DeepLabV3PlusResNet50 (bevlab), ResNetBackbone (bevlab)." in err
+    assert "The backbones that resolve: DeepLabV3PlusResNet50 (bevlab), ResNetBackbone (bevlab)" in err
 
 
 @pytest.mark.parametrize(

@@ -23,7 +23,7 @@ from bevlab.testing import (
     check_image_branch,
     random_clip,
 )
-from bevlab.testing.contracts import BATCH_DTYPES
+from bevlab.testing.data_contracts import BATCH_DTYPES
 
 
 # ------------------------------------------------------------------------------------------- aggregators
