@@ -212,6 +212,13 @@ def test_data_module_batches(synthetic):
     assert batch["world_from_cam"].dtype == torch.float64 and batch["labels"].shape == (2, 4, 196, 200)
 
 
+def test_data_module_contract(synthetic):
+    from bevlab.testing import check_datamodule
+
+    check_datamodule(module(synthetic, image_label_stride=3), loaders=("train", "val", "test"))
+    check_datamodule(module(synthetic, classes="static_object"), loaders=("val",))
+
+
 def test_data_module_class_settings_and_frequencies(synthetic):
     dm = module(synthetic, classes="static_object")
     assert dm.class_names == ARGOVERSE2_LAYOUT.pon_classes
