@@ -1,6 +1,7 @@
 """Which keyframes form a clip: N frames around a reference keyframe (SPEC §3.6), shared by every dataset.
 
-A clip of ``num_frames`` frames has its reference at ``ref_index`` (0 = oldest); consecutive frames are
+A clip of ``num_frames`` frames has its reference at ``ref_index`` (0 = oldest; negative values count from the
+newest, as in Python: -1 = the newest frame, the online setting); consecutive frames are
 ``gap`` keyframes apart. Training draws every gap independently from ``gap = (min, max)`` (the paper: 1-3);
 evaluation uses a fixed gap (``min == max``; the paper: 3). Frames before the first or after the last keyframe
 of a scene are clamped to it, so a clip near a scene end repeats its end frame.
@@ -41,6 +42,8 @@ class ClipSampler:
 
     num_frames: int = 5
     ref_index: int = 1
+    """0 = the oldest frame; negative values count from the newest (-1: online, past frames only). Stored
+    normalised to ``[0, num_frames)``."""
     gap: tuple[int, int] = (3, 3)
     name: str = "clip"
     """Prefix of the option names in error messages (e.g. ``train`` -> ``train_num_frames``)."""
@@ -48,11 +51,13 @@ class ClipSampler:
     def __post_init__(self) -> None:
         if not isinstance(self.num_frames, int) or self.num_frames < 1:
             raise ValueError(f"{self.name}_num_frames must be an integer >= 1, got {self.num_frames!r}")
-        if not 0 <= self.ref_index < self.num_frames:
+        n = self.num_frames
+        if not isinstance(self.ref_index, int) or not -n <= self.ref_index < n:
             raise ValueError(
-                f"{self.name}_ref_index must be in [0, {self.num_frames - 1}] for "
-                f"{self.num_frames} frames, got {self.ref_index!r}"
+                f"{self.name}_ref_index must be in [0, {n - 1}] (or -{n}..-1 from the newest) for {n} "
+                f"frames, got {self.ref_index!r}"
             )
+        object.__setattr__(self, "ref_index", self.ref_index % self.num_frames)
         gap = tuple(self.gap)
         if len(gap) != 2 or not all(isinstance(g, int) for g in gap) or not 0 <= gap[0] <= gap[1]:
             raise ValueError(

@@ -1,8 +1,10 @@
 """Warping between the image plane and the BEV grid with ``grid_sample`` (SPEC §1).
 
-Sampling grids are computed in float64 from the exact homographies and cast to the tensor's dtype only for
-``grid_sample``. A feature map at any stride is assumed to cover its image (``align_corners=False``), so the
-same homography serves every feature resolution; nothing is warped at one size and then resized.
+Sampling grids are computed in float64 from the exact homographies and cast to float32 (or the tensor's
+dtype when wider) only for ``grid_sample``: half-precision inputs (autocast) are sampled in float32, because
+bf16/fp16 sampling coordinates would misplace samples by up to half a pixel; the result has the input's dtype.
+A feature map at any stride is assumed to cover its image (``align_corners=False``), so the same homography
+serves every feature resolution; nothing is warped at one size and then resized.
 """
 
 from __future__ import annotations
@@ -17,6 +19,15 @@ from bevlab.geometry.homography import MIN_DEPTH, project_bev
 def _normalise(coord: torch.Tensor, size: int) -> torch.Tensor:
     """Pixel coordinate (centres at integers) -> ``grid_sample`` coordinate with ``align_corners=False``."""
     return (2.0 * coord + 1.0) / size - 1.0
+
+
+def _grid_sample(x: torch.Tensor, coords: torch.Tensor, mode: str, padding_mode: str) -> torch.Tensor:
+    """``grid_sample`` in at least float32 (see the module docstring); returns ``x``'s dtype."""
+    dtype = torch.promote_types(x.dtype, torch.float32)
+    out = F.grid_sample(
+        x.to(dtype), coords.to(dtype), mode=mode, padding_mode=padding_mode, align_corners=False
+    )
+    return out.to(x.dtype)
 
 
 def bev_sampling_grid(
@@ -59,7 +70,7 @@ def warp_image_to_bev(
         ``n c gh gw`` warped tensor (0 outside the FOV) and ``n 1 gh gw`` bool FOV mask.
     """
     coords, mask = bev_sampling_grid(img_from_bev, grid, image_hw, min_depth)
-    out = F.grid_sample(x, coords.to(x.dtype), mode=mode, padding_mode="zeros", align_corners=False)
+    out = _grid_sample(x, coords, mode, "zeros")
     out = out * mask[:, None].to(out.dtype)
     return out, mask[:, None]
 
@@ -121,7 +132,7 @@ def warp_bev_to_image(
     """
     coords, mask = image_sampling_grid(img_from_bev, grid, image_hw, out_hw, min_depth)
     src = bev if bev.is_floating_point() else bev.float()
-    out = F.grid_sample(src, coords.to(src.dtype), mode=mode, padding_mode="zeros", align_corners=False)
+    out = _grid_sample(src, coords, mode, "zeros")
     out = out * mask[:, None].to(out.dtype)
     if not bev.is_floating_point():
         out = out.round().to(bev.dtype)
@@ -149,7 +160,7 @@ def warp_bev_to_bev(
     gy = _normalise((q[..., 1] - src_grid.z_min) / src_grid.resolution, src_grid.height)
     mask = (gx >= -1) & (gx < 1) & (gy >= -1) & (gy < 1)
     coords = torch.stack([gx, gy], dim=-1)
-    out = F.grid_sample(bev, coords.to(bev.dtype), mode=mode, padding_mode="border", align_corners=False)
+    out = _grid_sample(bev, coords, mode, "border")
     out = out * mask[:, None].to(out.dtype)
     return out, mask[:, None]
 
@@ -164,5 +175,5 @@ def resample_bev(x: torch.Tensor, src_grid: BEVGrid, dst_grid: BEVGrid, mode: st
     gx = _normalise((dst_grid.x_coords(device=dev) - src_grid.x_min) / src_grid.resolution, src_grid.width)
     gy = _normalise((dst_grid.z_coords(device=dev) - src_grid.z_min) / src_grid.resolution, src_grid.height)
     yy, xx = torch.meshgrid(gy, gx, indexing="ij")
-    coords = torch.stack([xx, yy], dim=-1).to(x.dtype).expand(x.shape[0], -1, -1, -1)
-    return F.grid_sample(x, coords, mode=mode, padding_mode="border", align_corners=False)
+    coords = torch.stack([xx, yy], dim=-1).expand(x.shape[0], -1, -1, -1)
+    return _grid_sample(x, coords, mode, "border")

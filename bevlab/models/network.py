@@ -66,6 +66,21 @@ class BEVNetOutput(NamedTuple):
     aggregation)."""
 
 
+class WarpedClip(NamedTuple):
+    """The frames of a clip warped to the reference's extended BEV grid (:meth:`BEVNet.warp`)."""
+
+    features8: torch.Tensor
+    """``b t (c + s) g8h g8w`` backbone features and static heatmaps (probabilities) at stride 8."""
+    mask8: torch.Tensor
+    """``b t 1 g8h g8w`` bool FOV masks at stride 8."""
+    objects8: torch.Tensor | None
+    """``b o g8h g8w`` object heatmaps (probabilities) of the reference, or None."""
+    skip4: torch.Tensor
+    """``b t cs g4h g4w`` skip features at stride 4."""
+    mask4: torch.Tensor
+    """``b t 1 g4h g4w`` bool FOV masks at stride 4."""
+
+
 def _bi(x: torch.Tensor) -> torch.Tensor:
     return torch.arange(x.shape[0], device=x.device)
 
@@ -202,24 +217,50 @@ class BEVNet(nn.Module):
         if self.bev_decoder is None:
             bev = self._image_prediction(flat.static, objects, h_flat, ref_h, image_hw, b, t)
         else:
-            feat8, mask8 = warp_image_to_bev(flat.features, h_flat, self.grid8, image_hw)  # (b t) c g8
-            parts = [feat8]
-            if flat.static is not None:
-                parts.append(warp_image_to_bev(flat.static.sigmoid(), h_flat, self.grid8, image_hw)[0])
-            x8 = torch.cat(parts, dim=1).unflatten(0, (b, t))  # b t (c + s) g8
-            mask8 = mask8.unflatten(0, (b, t))
-            fused = [self.aggregator8(x8, mask8)]  # b (c + s) g8
-            if objects is not None:
-                fused.append(warp_image_to_bev(objects.sigmoid(), ref_h, self.grid8, image_hw)[0])  # b o g8
-            fused.append(feat8.unflatten(0, (b, t))[bi, ref_index])  # b c g8: the reference's own features
-            skip4, mask4 = warp_image_to_bev(flat.skip, h_flat, self.grid4, image_hw)  # (b t) cs g4
-            skip4 = skip4.unflatten(0, (b, t))
+            warped = self.warp(encoding, objects, img_from_bev, image_hw, ref_index)
+            fused = [self.aggregator8(warped.features8, warped.mask8)]  # b (c + s) g8
+            if warped.objects8 is not None:
+                fused.append(warped.objects8)  # b o g8
+            c = self.backbone.out_channels
+            fused.append(warped.features8[bi, ref_index, :c])  # b c g8: the reference's own features
             skip = torch.cat(
-                [self.aggregator4(skip4, mask4.unflatten(0, (b, t))), skip4[bi, ref_index]], dim=1
-            )
+                [self.aggregator4(warped.skip4, warped.mask4), warped.skip4[bi, ref_index]], dim=1
+            )  # b 2cs g4
             bev = self.bev_decoder(torch.cat(fused, dim=1), skip)  # b K gh gw
         frames = torch.arange(t, device=bi.device).expand(b, t)
         return BEVNetOutput(bev, encoding.static, objects, frames)
+
+    def warp(
+        self,
+        encoding: FrameEncoding,
+        objects: torch.Tensor | None,
+        img_from_bev: torch.Tensor,
+        image_hw: tuple[int, int],
+        ref_index: torch.Tensor,
+    ) -> WarpedClip:
+        """All the warping of :meth:`decode` (with a BEV decoder): every frame's features and static
+        heatmaps to the extended reference grid at stride 8, skips at stride 4, the reference's object
+        heatmaps at stride 8 (arguments as in :meth:`decode`; ``objects`` ``b o h/4 w/4`` logits or None)."""
+        b, t = img_from_bev.shape[:2]
+        bi = torch.arange(b, device=img_from_bev.device)
+        h_flat = img_from_bev.flatten(0, 1)  # (b t) 3 3
+        flat = encoding.map(lambda v: v.flatten(0, 1))
+        feat8, mask8 = warp_image_to_bev(flat.features, h_flat, self.grid8, image_hw)  # (b t) c g8
+        if flat.static is not None:
+            static8 = warp_image_to_bev(flat.static.sigmoid(), h_flat, self.grid8, image_hw)[0]
+            feat8 = torch.cat([feat8, static8], dim=1)  # (b t) (c + s) g8
+        objects8 = None
+        if objects is not None:
+            ref_h = img_from_bev[bi, ref_index]  # b 3 3
+            objects8 = warp_image_to_bev(objects.sigmoid(), ref_h, self.grid8, image_hw)[0]  # b o g8
+        skip4, mask4 = warp_image_to_bev(flat.skip, h_flat, self.grid4, image_hw)  # (b t) cs g4
+        return WarpedClip(
+            feat8.unflatten(0, (b, t)),
+            mask8.unflatten(0, (b, t)),
+            objects8,
+            skip4.unflatten(0, (b, t)),
+            mask4.unflatten(0, (b, t)),
+        )
 
     def _image_prediction(
         self,
@@ -337,5 +378,6 @@ __all__ = [
     "BEVNetOutput",
     "FrameEncoding",
     "OUTSIDE_LOGIT",
+    "WarpedClip",
     "output_class_slices",
 ]

@@ -82,6 +82,8 @@ def composition(name: str) -> list[str]:
         return ["base.yaml", "model/light.yaml", name] if name.startswith("data/") else ["base.yaml", name]
     if name.startswith("ablations/setting/"):  # an overlay of the data module's options
         return ["base.yaml", "model/light.yaml", DATA, name]
+    if name == "online.yaml":  # an overlay of a complete run's clip options
+        return ["quickstart.yaml", DATA, name]
     if name.startswith("ablations/"):
         return ["base.yaml", "model/light.yaml", name]
     if "/" not in name:  # quickstart.yaml, paper_*.yaml, ablate_*.yaml: complete runs
@@ -110,6 +112,7 @@ def test_the_config_list_is_complete():
     for required in (
         "base.yaml",
         "quickstart.yaml",
+        "online.yaml",
         "ablate_bev_temp.yaml",
         "model/light.yaml",
         "model/deeplab.yaml",

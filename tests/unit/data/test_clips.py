@@ -58,3 +58,12 @@ def test_positions_are_ordered_in_range_and_keep_the_reference(n, data):
 def test_bad_options_name_themselves(kwargs, option):
     with pytest.raises(ValueError, match=option):
         ClipSampler(name="train", **kwargs)
+
+
+def test_negative_reference_index_counts_from_the_newest_frame():
+    online = ClipSampler(5, -1, (3, 3))
+    assert online.ref_index == 4
+    assert online.positions(10, 40) == [0, 1, 4, 7, 10]  # past frames only, clamped at the scene start
+    assert ClipSampler(4, -4).ref_index == 0 and ClipSampler(3, -2, (1, 1)).positions(5, 9) == [4, 5, 6]
+    with pytest.raises(ValueError, match="eval_ref_index"):
+        ClipSampler(3, -4, name="eval")

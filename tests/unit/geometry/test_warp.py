@@ -156,3 +156,19 @@ def test_warp_bev_to_bev_moves_a_landmark():
     # b's cells beyond z = 40 m lie beyond a's grid (a's z = 50 m)
     z = grid.z_coords()
     assert cover[0, 0, z < 39.5].all() and not cover[0, 0, z > 40.0].any()
+
+
+def test_half_precision_inputs_sample_at_float32_positions():
+    """bf16 features (autocast) are sampled where float32 ones are: a column-index map (integers below 256 are
+    exact in bf16) warped with nearest sampling picks the same columns, and the dtype is kept."""
+    k = make_intrinsics()
+    ref = make_camera()
+    grid = BEVGrid(resolution=0.5)
+    columns = torch.arange(200, dtype=torch.float32).expand(1, 1, 90, 200).contiguous()
+    h = _h(k, ref, ref)[None]
+    expected, _ = warp_image_to_bev(columns, h, grid, IMAGE_HW, mode="nearest")
+    got, _ = warp_image_to_bev(columns.to(torch.bfloat16), h, grid, IMAGE_HW, mode="nearest")
+    assert got.dtype == torch.bfloat16 and torch.equal(got.float(), expected)
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        auto, _ = warp_image_to_bev(columns.to(torch.bfloat16), h, grid, IMAGE_HW, mode="nearest")
+    assert torch.equal(auto.float(), expected)
