@@ -22,6 +22,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "plugins": ("bevlab.cli.plugins", "list every resolvable component per extension point and its package"),
     "prepare": ("bevlab.cli.prepare", "generate the BEV label folders of a dataset (e.g. prepare nuscenes)"),
     "synth": ("bevlab.cli.synth", "generate the synthetic world as a nuScenes or Argoverse 2 dataset"),
+    "viz": ("bevlab.cli.viz", "pictures and videos of a checkpoint's predictions (batch clips or --stream)"),
 }
 """bevlab's own commands: name -> (module with ``main(argv) -> int``, one-line help)."""
 

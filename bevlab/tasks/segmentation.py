@@ -185,10 +185,13 @@ class BEVSegmentationTask(L.LightningModule):
         self._eval_step("test", batch, batch_idx)
 
     def predict_step(self, batch: Mapping[str, torch.Tensor], batch_idx: int) -> dict:
+        """``{"token", "scene", "logits" (b K gh gw; probabilities = logits.sigmoid()), "class_names"}``;
+        :class:`~bevlab.tasks.BEVPredictionWriter` writes them as files."""
         out = self.net(batch)
         return {
             "token": batch.get("token"),
-            "probabilities": out.bev.sigmoid(),
+            "scene": batch.get("scene"),
+            "logits": out.bev,
             "class_names": self.class_names,
         }
 

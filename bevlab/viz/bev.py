@@ -39,6 +39,9 @@ FN_COLOUR = (0, 80, 255)
 FP_COLOUR = (230, 0, 0)
 TN_COLOUR = (30, 30, 30)
 IGNORED_COLOUR = (0, 0, 0)
+OCCLUSION = "occlusion"
+OCCLUDED_DARKENING = 0.45
+"""Occluded cells are drawn at this fraction of the brightness of what lies under them."""
 
 
 def _np(x: np.ndarray | torch.Tensor) -> np.ndarray:
@@ -59,13 +62,17 @@ def colour_labels(
     region: np.ndarray | torch.Tensor | None = None,
     background: tuple[int, int, int] = (15, 15, 15),
 ) -> np.ndarray:
-    """``K h w`` bool masks -> ``h w 3`` picture, later classes painted over earlier ones; cells outside
-    ``region`` (``h w`` bool) black."""
+    """``K h w`` bool masks -> ``h w 3`` picture, later classes painted over earlier ones, the occlusion map
+    darkening what is under it (so that occluded classes stay visible); cells outside ``region`` (``h w``
+    bool) black."""
     m = _np(masks).astype(bool)
     out = np.empty((*m.shape[1:], 3), dtype=np.uint8)
     out[:] = background
     for i, name in enumerate(class_names):
-        out[m[i]] = class_colour(name, i)
+        if name == OCCLUSION:
+            out[m[i]] = (out[m[i]] * OCCLUDED_DARKENING).astype(np.uint8)
+        else:
+            out[m[i]] = class_colour(name, i)
     if region is not None:
         out[~_np(region).astype(bool)] = IGNORED_COLOUR
     return out[::-1].copy()
@@ -113,6 +120,18 @@ def prediction_panel(
         thresholds: probability threshold(s) for the prediction.
         min_tile: small grids are enlarged (nearest, by an integer factor) to at least this many pixels.
     """
+    return tile_sheet(panel_tiles(logits, labels, region, class_names, thresholds, min_tile), columns)
+
+
+def panel_tiles(
+    logits: np.ndarray | torch.Tensor,
+    labels: np.ndarray | torch.Tensor,
+    region: np.ndarray | torch.Tensor,
+    class_names: Sequence[str],
+    thresholds: float | Sequence[float] = 0.5,
+    min_tile: int = 160,
+) -> list[np.ndarray]:
+    """The tiles of :func:`prediction_panel` (truth, prediction, one TP/FN/FP tile per class), captioned."""
     lg, lb = _np(logits).astype(np.float64), _np(labels).astype(bool)
     thr = np.broadcast_to(np.asarray(thresholds, dtype=np.float64), (lg.shape[0],))
     pred = 1.0 / (1.0 + np.exp(-lg)) > thr[:, None, None]
@@ -125,13 +144,17 @@ def prediction_panel(
         tile(colour_labels(lb, class_names, region), "truth"),
         tile(colour_labels(pred, class_names, region), "prediction"),
     ]
-    tiles += [tile(confusion_map(pred[i], lb[i], region), n) for i, n in enumerate(class_names)]
+    return tiles + [tile(confusion_map(pred[i], lb[i], region), n) for i, n in enumerate(class_names)]
+
+
+def tile_sheet(tiles: Sequence[np.ndarray], columns: int = 4, gap: int = 2) -> np.ndarray:
+    """Equal-sized ``h w 3`` tiles in rows of ``columns``, ``gap`` black pixels after each tile."""
     h, w = tiles[0].shape[:2]
     rows = -(-len(tiles) // columns)
-    sheet = np.zeros((rows * (h + 2), columns * (w + 2), 3), dtype=np.uint8)
+    sheet = np.zeros((rows * (h + gap), columns * (w + gap), 3), dtype=np.uint8)
     for i, tile in enumerate(tiles):
         r, c = divmod(i, columns)
-        sheet[r * (h + 2) : r * (h + 2) + h, c * (w + 2) : c * (w + 2) + w] = tile
+        sheet[r * (h + gap) : r * (h + gap) + h, c * (w + gap) : c * (w + gap) + w] = tile
     return sheet
 
 

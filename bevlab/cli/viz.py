@@ -1,0 +1,161 @@
+"""``bevlab viz``: pictures and videos of a trained model's predictions on a scene or a whole split.
+
+The checkpoint alone rebuilds the model and its data module (both are plain config values in a
+``bevlab fit`` checkpoint); ``--data`` overrides data options. ``--stream`` runs the online model frame by
+frame with :class:`bevlab.inference.BEVStream`, as a car would. The files are those of
+:class:`bevlab.viz.PredictionFiles`.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Mapping
+
+import torch
+from jsonargparse import ArgumentParser
+
+log = logging.getLogger("bevlab")
+
+
+def build_parser() -> ArgumentParser:
+    parser = ArgumentParser(
+        prog="bevlab viz",
+        description="Draw a trained model's BEV predictions for the evaluation split of its data module (or "
+        "some of its scenes): per sample the camera image with the prediction projected onto the ground, "
+        "ground truth and prediction in class colours, and TP (green) / FN (blue) / FP (red) per class; "
+        "optionally one MP4 or GIF per scene.",
+    )
+    parser.add_argument("--ckpt_path", required=True, help="checkpoint of 'bevlab fit' (e.g. .../last.ckpt)")
+    parser.add_argument("--out", default="viz", help="output folder")
+    parser.add_argument(
+        "--scenes", nargs="+", default=None, help="only these scenes (default: the whole split)"
+    )
+    parser.add_argument("--limit", type=int, default=None, help="at most this many samples")
+    parser.add_argument("--video", choices=["none", "mp4", "gif"], default="none", help="a video per scene")
+    parser.add_argument("--fps", type=float, default=2.0, help="video frames per second")
+    parser.add_argument("--video-scale", type=float, default=1.0, help="resize factor of video frames")
+    parser.add_argument("--probabilities", action="store_true", help="also write uint8 probabilities (.npz)")
+    parser.add_argument(
+        "--stream",
+        action="store_true",
+        help="run the online model frame by frame (BEVStream: one backbone pass per frame); the checkpoint's "
+        "evaluation clips must end at the reference (configs/online.yaml)",
+    )
+    parser.add_argument("--device", default="auto", help="auto (cuda when available), cpu, cuda, cuda:1, ...")
+    parser.add_argument(
+        "--data",
+        type=dict,
+        default={},
+        help="overrides of the data module's options, e.g. "
+        '\'{"dataroot": "/data/nuscenes", "batch_size": 4}\'',
+    )
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return parser
+
+
+def _device(name: str) -> torch.device:
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    return torch.device(name)
+
+
+def _to(batch: Mapping, device: torch.device) -> dict:
+    return {k: v.to(device) if isinstance(v, torch.Tensor) else v for k, v in batch.items()}
+
+
+def _stream_for(datamodule, task, image_hw: tuple[int, int], device: torch.device):
+    from bevlab.inference import BEVStream
+
+    clips = getattr(datamodule, "eval_clips", None)
+    if clips is None or not clips.deterministic:
+        raise ValueError(
+            f"--stream: {type(datamodule).__name__} has no fixed evaluation clips (eval_clips with one gap)"
+        )
+    if clips.ref_index != clips.num_frames - 1:
+        raise ValueError(
+            f"--stream needs the online model: this checkpoint's evaluation clips put the reference at frame "
+            f"{clips.ref_index} of {clips.num_frames}, not the newest (train with configs/online.yaml)"
+        )
+    return BEVStream(task.net, image_hw, clips.num_frames, max(1, clips.gap[0]), device=device)
+
+
+def run(cfg) -> int:
+    from rich.progress import Progress
+
+    from bevlab.inference import load_checkpoint
+    from bevlab.viz import PredictionFiles, batch_samples
+
+    device = _device(cfg.device)
+    loaded = load_checkpoint(cfg.ckpt_path, map_location=device)
+    overrides = dict(cfg.data or {})
+    scenes = set(cfg.scenes or [])
+    if scenes and "val_scenes" in loaded.data_hparams:
+        overrides["val_scenes"] = sorted(scenes)
+    datamodule = loaded.datamodule(**overrides)
+    datamodule.prepare_data()
+    datamodule.setup("predict")
+    loader = datamodule.predict_dataloader()
+    task = loaded.task.to(device)
+    files = PredictionFiles(
+        cfg.out,
+        task.class_names,
+        task.grid,
+        task.thresholds.tolist(),
+        probabilities=cfg.probabilities,
+        video=cfg.video,
+        fps=cfg.fps,
+        video_scale=cfg.video_scale,
+    )
+    stream, scene = None, None
+    limit = cfg.limit if cfg.limit is not None else float("inf")
+    start = time.perf_counter()
+    with Progress(disable=cfg.no_progress) as progress, torch.inference_mode():
+        bar = progress.add_task("viz", total=min(len(loader.dataset), limit))
+        for batch in loader:
+            if len(files.rows) >= limit:
+                break
+            if cfg.stream:
+                if stream is None:
+                    stream = _stream_for(datamodule, task, tuple(batch["images"].shape[-2:]), device)
+                logits = []
+                for i, r in enumerate(batch["ref_index"].tolist()):
+                    if batch["scene"][i] != scene:
+                        stream.reset()
+                        scene = batch["scene"][i]
+                    pushed = stream.push(
+                        batch["images"][i, r], batch["intrinsics"][i, r], batch["world_from_cam"][i, r]
+                    )
+                    logits.append(pushed.bev)
+                logits = torch.stack(logits)
+            else:
+                logits = task.net(_to(batch, device)).bev
+            for sample in batch_samples(batch, logits.cpu()):
+                if scenes and sample.scene not in scenes:
+                    continue
+                if len(files.rows) >= limit:
+                    break
+                files.write(sample)
+                progress.advance(bar)
+    videos = files.finish()
+    if not files.rows:
+        log.error("viz: no sample was drawn (scenes %s not in the split?)", sorted(scenes))
+        return 2
+    log.info(
+        "viz: %d samples%s drawn into %s in %.1f s (%s)",
+        len(files.rows),
+        f" and {len(videos)} videos" if videos else "",
+        files.out,
+        time.perf_counter() - start,
+        "streaming" if cfg.stream else "batch clips",
+    )
+    return 0
+
+
+def main(argv: list[str]) -> int:
+    cfg = build_parser().parse_args(argv)
+    try:
+        return run(cfg)
+    except ValueError as e:
+        log.error(str(e))
+        return 2
