@@ -1,7 +1,8 @@
 """Label generation and clip loading speed.
 
 Prints (1) ``bevlab prepare nuscenes`` camera keyframes per second per core (1 and 2 worker processes) and
-(2) the data module's clips per second at 448 x 800 with N = 5 frames, with 0 and 2 DataLoader workers.
+(2) the data module's clips per second at 448 x 800 with N = 5 frames (``--loading`` for other sizes), with 0
+and 2 DataLoader workers.
 
 Default data: a nuScenes-format dataset written by tests/nuscenes_builder.py with real-sized inputs
 (1600 x 900 photo-like JPEGs, 20,000-point sweeps, 40 boxes per keyframe, a winding road with holes, walkways,
@@ -13,6 +14,7 @@ lanes and car parks). Pass --dataroot/--version (and --labels) to measure on rea
 from __future__ import annotations
 
 import argparse
+import json
 import shutil
 import sys
 import tempfile
@@ -76,7 +78,8 @@ def build_dataset(root: Path, scenes: int, frames: int) -> Path:
     return write_dataset(root, data, {"singapore-onenorth": layers}, image_hw=(900, 1600), photo_like=True)
 
 
-def bench_labels(dataroot: Path, version: str, work: Path) -> None:
+def bench_labels(dataroot: Path, version: str, work: Path) -> list[dict]:
+    """Label generation with 1 and 2 worker processes; returns one row per run."""
     from bevlab.data.labels.nuscenes import load_nuscenes, prepare_nuscenes
 
     t0 = time.perf_counter()
@@ -87,6 +90,7 @@ def bench_labels(dataroot: Path, version: str, work: Path) -> None:
     prepare_nuscenes(
         dataroot, version, work / "warm-up", progress=False, scenes=[_scene_names(dataroot, version)[0]]
     )
+    rows = []
     for workers in (1, 2):
         out = work / f"labels-{workers}"
         shutil.rmtree(out, ignore_errors=True)
@@ -97,24 +101,38 @@ def bench_labels(dataroot: Path, version: str, work: Path) -> None:
             f"({rate / workers:.1f}/s per core; tables and maps already loaded)"
         )
         t0 = time.perf_counter()
-        r = prepare_nuscenes(dataroot, version, out, workers=workers, progress=False)
-        print(f"labels: resume check of {r.kept} valid keyframes: {time.perf_counter() - t0:.2f} s")
+        r2 = prepare_nuscenes(dataroot, version, out, workers=workers, progress=False)
+        resume = time.perf_counter() - t0
+        print(f"labels: resume check of {r2.kept} valid keyframes: {resume:.2f} s")
+        rows.append({"workers": workers, "keyframes": r.written, "seconds": r.seconds, "per_s": rate,
+                     "resume_s": resume})
+    return rows
 
 
-def bench_loading(dataroot: Path, version: str, labels: Path, clips: int) -> None:
+def bench_loading(
+    dataroot: Path,
+    version: str,
+    labels: Path,
+    clips: int,
+    image_size: tuple[int, int] = (448, 800),
+    frames: int = 5,
+    workers: tuple[int, ...] = (0, 2),
+) -> list[dict]:
+    """Evaluation clips per second of the data module (batch 1); returns one row per worker count."""
     from bevlab.data.nuscenes import NuScenesDataModule
 
     torch.set_num_threads(1)
     scenes = _scene_names(dataroot, version)
-    for workers in (0, 2):
+    rows = []
+    for w in workers:
         dm = NuScenesDataModule(
             str(dataroot),
             version,
             labels=str(labels),
-            image_size=(448, 800),
-            eval_num_frames=5,
+            image_size=image_size,
+            eval_num_frames=frames,
             batch_size=1,
-            num_workers=workers,
+            num_workers=w,
             train_scenes=scenes,
             val_scenes=scenes,
         )
@@ -130,10 +148,15 @@ def bench_loading(dataroot: Path, version: str, labels: Path, clips: int) -> Non
                 break
             n += 1
         dt = time.perf_counter() - t0
+        h, wd = image_size
         print(
-            f"loading: 448 x 800, N = 5, {workers} workers: {n} clips in {dt:.2f} s -> {n / dt:.1f} clips/s "
-            f"({n * 5 / dt:.0f} frames/s)"
+            f"loading: {h} x {wd}, N = {frames}, {w} workers: {n} clips in {dt:.2f} s -> "
+            f"{n / dt:.1f} clips/s ({n * frames / dt:.0f} frames/s)"
         )
+        rows.append(
+            {"image_size": [h, wd], "frames": frames, "workers": w, "clips": n, "clips_per_s": n / dt}
+        )
+    return rows
 
 
 def _scene_names(dataroot: Path, version: str) -> list[str]:
@@ -142,7 +165,7 @@ def _scene_names(dataroot: Path, version: str) -> list[str]:
     return sorted(s["name"] for s in json.loads((dataroot / version / "scene.json").read_text()))
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> dict:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--dataroot", type=Path)
     p.add_argument("--version", default="v1.0-mini")
@@ -150,7 +173,20 @@ def main() -> None:
     p.add_argument("--scenes", type=int, default=4)
     p.add_argument("--frames", type=int, default=20)
     p.add_argument("--clips", type=int, default=40)
-    args = p.parse_args()
+    p.add_argument(
+        "--loading",
+        nargs="+",
+        default=["448x800x5"],
+        help="clip shapes to load, HxWxN (e.g. 448x800x5 96x176x3)",
+    )
+    p.add_argument("--skip-labels", action="store_true", help="only the loading benchmark")
+    p.add_argument("--json", type=Path, help="also write the results here")
+    args = p.parse_args(argv)
+    shapes = []
+    for spec in args.loading:
+        h, w, n = (int(v) for v in spec.lower().split("x"))
+        shapes.append(((h, w), n))
+    results: dict = {"labels": [], "loading": []}
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
         dataroot = args.dataroot
@@ -160,8 +196,20 @@ def main() -> None:
             print(
                 f"built a {args.scenes} x {args.frames} keyframe dataset in {time.perf_counter() - t0:.1f} s"
             )
-        bench_labels(dataroot, args.version, work)
-        bench_loading(dataroot, args.version, args.labels or work / "labels-1", args.clips)
+        labels = args.labels
+        if not args.skip_labels:
+            results["labels"] = bench_labels(dataroot, args.version, work)
+            labels = labels or work / "labels-1"
+        elif labels is None:
+            from bevlab.data.labels.nuscenes import prepare_nuscenes
+
+            labels = work / "labels-1"
+            prepare_nuscenes(dataroot, args.version, labels, progress=False)
+        for hw, n in shapes:
+            results["loading"] += bench_loading(dataroot, args.version, labels, args.clips, hw, n)
+    if args.json:
+        args.json.write_text(json.dumps(results, indent=1))
+    return results
 
 
 if __name__ == "__main__":

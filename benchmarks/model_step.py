@@ -1,64 +1,37 @@
 """Time one training step and one evaluation forward pass of the BEV network built from a model config.
 
-    PYTHONPATH=. python benchmarks/model_step.py          # the light model at the quickstart size
-    PYTHONPATH=. python benchmarks/model_step.py --model configs/model/deeplab.yaml --image-size 448 800
+    PYTHONPATH=. python benchmarks/model_step.py          # the light model, 112 x 200
+    PYTHONPATH=. python benchmarks/model_step.py --model configs/model/deeplab.yaml --image-size 448 800 \
+        --batch-size 2 --train-frames 4
 
-Prints milliseconds per training step (forward, loss, backward, Adam) with N training frames, per evaluation
-forward pass with N evaluation frames, and the ratio of a training step to the 1 s target of the quickstart.
-Batches are random (bevlab.testing.random_clip): the numbers measure the model, not data loading.
+Prints milliseconds per training step (forward, loss, backward, Adam) with N training frames and the training
+throughput in clips/s, the peak memory of the first training step (GPU: allocated by torch; CPU: growth of the
+process's peak resident memory), and milliseconds per evaluation forward pass with N evaluation frames.
+Batches are random (bevlab.testing.random_clip): the numbers measure the model, not data loading. Runs
+unchanged on CUDA.
 """
 
 from __future__ import annotations
 
 import argparse
-import time
+import json
+import sys
 from pathlib import Path
 
 import torch
-import yaml
-from lightning.pytorch.cli import instantiate_module
 
-from bevlab.data.protocol import OCCLUSION, STATIC_CLASSES
-from bevlab.geometry import BEVGrid
-from bevlab.tasks import BEVSegmentationTask
-from bevlab.testing import random_clip
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-
-def build(config_files: list[Path], names: tuple[str, ...], grid: BEVGrid) -> BEVSegmentationTask:
-    init_args: dict = {}
-    for path in config_files:
-        model = (yaml.safe_load(path.read_text()) or {}).get("model", {})
-        for key, value in (model.get("init_args") or {}).items():
-            if isinstance(value, dict) and isinstance(init_args.get(key), dict) and "class_path" in value:
-                merged = dict(init_args[key])
-                merged.update({k: v for k, v in value.items() if k != "init_args"})
-                merged["init_args"] = {**init_args[key].get("init_args", {}), **value.get("init_args", {})}
-                init_args[key] = merged
-            else:
-                init_args[key] = value
-    init_args.pop("optimizer", None)
-    static = tuple(n for n in names if n in STATIC_CLASSES)
-    config = {
-        "_class_path": "bevlab.tasks.BEVSegmentationTask",
-        **init_args,
-        "class_names": list(names),
-        "static_classes": list(static),
-        "object_classes": [n for n in names if n not in static and n != OCCLUSION],
-        "grid": grid.to_dict(),
-        "val_images": 0,
-    }
-    return instantiate_module(BEVSegmentationTask, config)
+from benchmarks.common import STATIC_NAMES, PeakMemory, build_task, device_of, machine, timed  # noqa: E402
+from bevlab.geometry import BEVGrid  # noqa: E402
+from bevlab.testing import random_clip  # noqa: E402
 
 
-def timed(fn, steps: int) -> float:
-    fn()  # warm-up
-    start = time.perf_counter()
-    for _ in range(steps):
-        fn()
-    return (time.perf_counter() - start) / steps
+def _to(batch: dict, device: torch.device) -> dict:
+    return {k: v.to(device) if isinstance(v, torch.Tensor) else v for k, v in batch.items()}
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
@@ -68,41 +41,70 @@ def main() -> None:
     parser.add_argument("--train-frames", type=int, default=4)
     parser.add_argument("--eval-frames", type=int, default=5)
     parser.add_argument("--steps", type=int, default=5)
-    parser.add_argument("--threads", type=int, default=2)
-    args = parser.parse_args()
-    torch.set_num_threads(args.threads)
-    names = (*STATIC_CLASSES, OCCLUSION)
+    parser.add_argument("--threads", type=int, default=2, help="torch CPU threads (0: torch's default)")
+    parser.add_argument("--device", default="auto")
+    parser.add_argument("--bf16", action="store_true", help="bf16 autocast (as precision: bf16-mixed)")
+    parser.add_argument("--json", type=Path, help="also write the results here")
+    args = parser.parse_args(argv)
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    device = device_of(args.device)
     grid = BEVGrid()
-    task = build(args.model, names, grid)
+    task = build_task(args.model, STATIC_NAMES, grid).to(device)
     opt = torch.optim.Adam([p for p in task.parameters() if p.requires_grad], lr=1e-4)
     hw = tuple(args.image_size)
-    train = random_clip(args.batch_size, args.train_frames, hw, grid, names, seed=0)
-    evaluation = random_clip(args.batch_size, args.eval_frames, hw, grid, names, seed=1)
+    train = _to(random_clip(args.batch_size, args.train_frames, hw, grid, STATIC_NAMES, seed=0), device)
+    evaluation = _to(random_clip(args.batch_size, args.eval_frames, hw, grid, STATIC_NAMES, seed=1), device)
+    autocast = torch.autocast(device.type, torch.bfloat16, enabled=args.bf16)
 
     def step() -> None:
         task.train()
-        loss = task.loss(task(train), train)["loss"]
+        with autocast:
+            loss = task.loss(task(train), train)["loss"]
         opt.zero_grad()
         loss.backward()
         opt.step()
 
     def forward() -> None:
         task.eval()
-        with torch.no_grad():
+        with torch.inference_mode(), autocast:
             task(evaluation)
 
+    with PeakMemory(device) as memory:
+        step()  # the first step also allocates Adam's state: the peak of training
+    t_train = timed(step, args.steps, device, warmup=0)
+    t_eval = timed(forward, args.steps, device)
     params = sum(p.numel() for p in task.parameters()) / 1e6
-    t_train, t_eval = timed(step, args.steps), timed(forward, args.steps)
-    print(
-        f"model {' + '.join(str(p) for p in args.model)}: {params:.2f} M parameters, {args.threads} threads"
-    )
+    result = {
+        "model": [str(p) for p in args.model],
+        "params_m": round(params, 2),
+        "image_size": list(hw),
+        "batch_size": args.batch_size,
+        "train_frames": args.train_frames,
+        "eval_frames": args.eval_frames,
+        "train_step_ms": 1000 * t_train,
+        "train_clips_per_s": args.batch_size / t_train,
+        "train_memory_mb": round(memory.mb, 1),
+        "eval_ms": 1000 * t_eval,
+        "eval_clips_per_s": args.batch_size / t_eval,
+        "device": str(device),
+        "bf16": args.bf16,
+        "machine": machine(device),
+    }
+    print(result["machine"])
+    print(f"model {' + '.join(result['model'])}: {params:.2f} M parameters")
     print(f"images {hw[0]} x {hw[1]}, batch {args.batch_size}, grid {grid.shape[0]} x {grid.shape[1]}")
-    ratio = t_train / 1.0
-    print(f"training step, N = {args.train_frames}: {1000 * t_train:8.1f} ms  ({ratio:.2f} x the 1 s target)")
+    print(
+        f"training step, N = {args.train_frames}: {1000 * t_train:8.1f} ms  "
+        f"({result['train_clips_per_s']:.1f} clips/s; first step's peak memory {memory.mb:.0f} MiB)"
+    )
     print(
         f"eval forward,  N = {args.eval_frames}: {1000 * t_eval:8.1f} ms  "
-        f"({args.batch_size / t_eval:.1f} clips/s)"
+        f"({result['eval_clips_per_s']:.1f} clips/s)"
     )
+    if args.json:
+        args.json.write_text(json.dumps(result, indent=1))
+    return result
 
 
 if __name__ == "__main__":

@@ -70,9 +70,15 @@ def warp_image_to_bev(
         ``n c gh gw`` warped tensor (0 outside the FOV) and ``n 1 gh gw`` bool FOV mask.
     """
     coords, mask = bev_sampling_grid(img_from_bev, grid, image_hw, min_depth)
-    out = _grid_sample(x, coords, mode, "zeros")
-    out = out * mask[:, None].to(out.dtype)
-    return out, mask[:, None]
+    return sample_at(x, coords, mode), mask[:, None]
+
+
+def sample_at(x: torch.Tensor, coords: torch.Tensor, mode: str = "bilinear") -> torch.Tensor:
+    """Sample ``x`` (``n c h w``) at a sampling grid of :func:`bev_sampling_grid` or
+    :func:`image_sampling_grid` (``n oh ow 2``); 0 where the grid rejected a cell (its coordinates lie far
+    outside, so not even a bilinear footprint reaches in). Reuse one grid for several maps of the same frames
+    at any resolution."""
+    return _grid_sample(x, coords, mode, "zeros")
 
 
 def image_sampling_grid(

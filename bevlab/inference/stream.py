@@ -187,7 +187,8 @@ class BEVStream:
         """Frames in the ring buffer."""
         return len(self._frames)
 
-    def _context(self):
+    def autocast_context(self):
+        """The autocast context the stream runs the network in (a null context in float32)."""
         if self.autocast is None:
             return contextlib.nullcontext()
         return torch.autocast(device_type=self.device.type, dtype=self.autocast)
@@ -217,7 +218,7 @@ class BEVStream:
         k = _matrix(intrinsics, (3, 3), "intrinsics", self.device)
         pose = _matrix(world_from_cam, (4, 4), "world_from_cam", self.device)
         k = scale_intrinsics(k, src_hw, self.image_size)
-        with self._context():
+        with self.autocast_context():
             encoding = self._encode(x)  # 1 ...
         self._frames.append(_Frame(encoding, k, pose, self._counter))
         self._counter += 1
@@ -244,7 +245,7 @@ class BEVStream:
                 "ref_index": ref_index,
             }
         )  # 1 t 3 3
-        with self._context():
+        with self.autocast_context():
             out = self._decode(clip, h, self.image_size, ref_index)
         return StreamPrediction(
             out.bev[0].float(),

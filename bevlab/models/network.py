@@ -16,11 +16,13 @@ from torch import nn
 from bevlab.geometry import (
     BEVGrid,
     bev_from_bev,
+    bev_sampling_grid,
     clip_img_from_bev,
     fov_mask,
     img_from_bev,
     invert_rigid,
     perturb_img_from_bev,
+    sample_at,
     warp_bev_to_bev,
     warp_image_to_bev,
 )
@@ -245,15 +247,18 @@ class BEVNet(nn.Module):
         bi = torch.arange(b, device=img_from_bev.device)
         h_flat = img_from_bev.flatten(0, 1)  # (b t) 3 3
         flat = encoding.map(lambda v: v.flatten(0, 1))
-        feat8, mask8 = warp_image_to_bev(flat.features, h_flat, self.grid8, image_hw)  # (b t) c g8
+        coords8, mask8 = bev_sampling_grid(h_flat, self.grid8, image_hw)  # (b t) g8 2, (b t) g8: one grid
+        feat8 = sample_at(flat.features, coords8)  # (b t) c g8
         if flat.static is not None:
-            static8 = warp_image_to_bev(flat.static.sigmoid(), h_flat, self.grid8, image_hw)[0]
+            static8 = sample_at(flat.static.sigmoid(), coords8)  # (b t) s g8
             feat8 = torch.cat([feat8, static8], dim=1)  # (b t) (c + s) g8
         objects8 = None
         if objects is not None:
-            ref_h = img_from_bev[bi, ref_index]  # b 3 3
-            objects8 = warp_image_to_bev(objects.sigmoid(), ref_h, self.grid8, image_hw)[0]  # b o g8
-        skip4, mask4 = warp_image_to_bev(flat.skip, h_flat, self.grid4, image_hw)  # (b t) cs g4
+            ref_coords8 = coords8.unflatten(0, (b, t))[bi, ref_index]  # b g8 2
+            objects8 = sample_at(objects.sigmoid(), ref_coords8)  # b o g8
+        coords4, mask4 = bev_sampling_grid(h_flat, self.grid4, image_hw)
+        skip4 = sample_at(flat.skip, coords4)  # (b t) cs g4
+        mask8, mask4 = mask8[:, None], mask4[:, None]  # (b t) 1 g
         return WarpedClip(
             feat8.unflatten(0, (b, t)),
             mask8.unflatten(0, (b, t)),
