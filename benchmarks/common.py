@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import ctypes
+import gc
 import os
 import platform
 import resource
@@ -101,14 +103,35 @@ def timed(fn: Callable[[], object], steps: int, device: torch.device, warmup: in
     return statistics.median(times)
 
 
-def peak_rss_mb() -> float:
-    """The process's peak resident memory so far (MiB, Linux)."""
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+def _status_mb(field: str) -> float | None:
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith(f"{field}:"):
+                return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return None
+
+
+def _reset_peak_rss() -> bool:
+    """Return freed heap memory to the OS and reset the peak resident memory (Linux >= 4.0: ``5`` into
+    ``/proc/self/clear_refs``); False where that is not possible."""
+    gc.collect()
+    try:
+        ctypes.CDLL("libc.so.6").malloc_trim(0)
+    except (OSError, AttributeError):
+        pass
+    try:
+        Path("/proc/self/clear_refs").write_text("5")
+    except OSError:
+        return False
+    return _status_mb("VmHWM") is not None
 
 
 class PeakMemory:
-    """Peak memory of a block: GPU memory allocated by torch on CUDA; on the CPU the growth of the process's
-    peak resident memory (run the block in a fresh process after building the models, as the scripts do)."""
+    """Peak memory of a block above what was in use when it began: GPU memory allocated by torch on CUDA; on
+    the CPU the peak resident memory of the process (its high-water mark is reset when the block begins;
+    where the kernel does not allow that, the growth of the peak since the process started)."""
 
     def __init__(self, device: torch.device) -> None:
         self.device = device
@@ -118,17 +141,23 @@ class PeakMemory:
         if self.device.type == "cuda":
             sync(self.device)
             torch.cuda.reset_peak_memory_stats(self.device)
-            self._start = torch.cuda.memory_allocated(self.device)
+            self._start = torch.cuda.memory_allocated(self.device) / 2**20
+        elif _reset_peak_rss():
+            self._start = _status_mb("VmRSS")
+            self._field = "VmHWM"
         else:
-            self._start = peak_rss_mb()
+            self._start = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+            self._field = None
         return self
 
     def __exit__(self, *exc) -> None:
         if self.device.type == "cuda":
             sync(self.device)
-            self.mb = (torch.cuda.max_memory_allocated(self.device) - self._start) / 2**20
+            self.mb = torch.cuda.max_memory_allocated(self.device) / 2**20 - self._start
+        elif self._field is not None:
+            self.mb = _status_mb(self._field) - self._start
         else:
-            self.mb = peak_rss_mb() - self._start
+            self.mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024 - self._start
 
 
 def load_average() -> str:

@@ -39,7 +39,7 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--image-size", type=int, nargs=2, default=(112, 200), metavar=("H", "W"))
     parser.add_argument("--batch-size", type=int, default=2)
     parser.add_argument("--train-frames", type=int, default=4)
-    parser.add_argument("--eval-frames", type=int, default=5)
+    parser.add_argument("--eval-frames", type=int, default=5, help="0: no evaluation pass")
     parser.add_argument("--steps", type=int, default=5)
     parser.add_argument("--threads", type=int, default=2, help="torch CPU threads (0: torch's default)")
     parser.add_argument("--device", default="auto")
@@ -54,7 +54,11 @@ def main(argv: list[str] | None = None) -> dict:
     opt = torch.optim.Adam([p for p in task.parameters() if p.requires_grad], lr=1e-4)
     hw = tuple(args.image_size)
     train = _to(random_clip(args.batch_size, args.train_frames, hw, grid, STATIC_NAMES, seed=0), device)
-    evaluation = _to(random_clip(args.batch_size, args.eval_frames, hw, grid, STATIC_NAMES, seed=1), device)
+    evaluation = None
+    if args.eval_frames:
+        evaluation = _to(
+            random_clip(args.batch_size, args.eval_frames, hw, grid, STATIC_NAMES, seed=1), device
+        )
     autocast = torch.autocast(device.type, torch.bfloat16, enabled=args.bf16)
 
     def step() -> None:
@@ -73,7 +77,7 @@ def main(argv: list[str] | None = None) -> dict:
     with PeakMemory(device) as memory:
         step()  # the first step also allocates Adam's state: the peak of training
     t_train = timed(step, args.steps, device, warmup=0)
-    t_eval = timed(forward, args.steps, device)
+    t_eval = timed(forward, args.steps, device) if evaluation is not None else float("nan")
     params = sum(p.numel() for p in task.parameters()) / 1e6
     result = {
         "model": [str(p) for p in args.model],
@@ -98,10 +102,11 @@ def main(argv: list[str] | None = None) -> dict:
         f"training step, N = {args.train_frames}: {1000 * t_train:8.1f} ms  "
         f"({result['train_clips_per_s']:.1f} clips/s; first step's peak memory {memory.mb:.0f} MiB)"
     )
-    print(
-        f"eval forward,  N = {args.eval_frames}: {1000 * t_eval:8.1f} ms  "
-        f"({result['eval_clips_per_s']:.1f} clips/s)"
-    )
+    if evaluation is not None:
+        print(
+            f"eval forward,  N = {args.eval_frames}: {1000 * t_eval:8.1f} ms  "
+            f"({result['eval_clips_per_s']:.1f} clips/s)"
+        )
     if args.json:
         args.json.write_text(json.dumps(result, indent=1))
     return result

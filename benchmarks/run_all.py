@@ -30,6 +30,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+import torch  # noqa: E402
+
 from benchmarks.common import REPO, device_of, load_average, machine  # noqa: E402
 
 PAPER_FPS = 21.0
@@ -82,9 +84,9 @@ def streaming_rows(r: dict, label: str) -> list[list[str]]:
             [
                 size,
                 "peak inference memory (above the models)",
-                f"single {m['single']:.0f} MiB, recompute-all {m['recompute']:.0f} MiB, "
-                f"streaming {m['stream']:.0f} MiB",
-                "",
+                f"single {m['single']['memory_mb']:.0f} MiB, recompute-all {m['recompute']['memory_mb']:.0f} "
+                f"MiB, streaming {m['stream']['memory_mb']:.0f} MiB",
+                f"ring buffer of {r['frames']} encodings: {m['stream']['buffer_mb']:.1f} MiB",
             ]
         )
     if r["device"].startswith("cuda") and r["size"] == "paper":
@@ -157,6 +159,8 @@ def main(argv: list[str] | None = None) -> str:
     p.add_argument("--markdown", type=Path, help="also write the table (with the machine) to this file")
     args = p.parse_args(argv)
     device = device_of(args.device)
+    if args.threads:
+        torch.set_num_threads(args.threads)  # for the machine line: what every benchmark runs with
     common = ["--device", str(device), "--threads", str(args.threads)]
     start, load_before = time.perf_counter(), load_average()
     rows: list[list[str]] = []
@@ -174,7 +178,7 @@ def main(argv: list[str] | None = None) -> str:
             r["memory"] = {
                 v: run_script("streaming.py", ["--size", size, *common, *extra, "--memory", v], args.threads)[
                     0
-                ]["memory_mb"]
+                ]
                 for v in ("single", "recompute", "stream")
             }
         rows.extend(streaming_rows(r, label))
@@ -187,38 +191,20 @@ def main(argv: list[str] | None = None) -> str:
             streaming("paper", "paper, fp16 autocast", ["--autocast", "fp16"], memory=False)
         streaming("paper", "paper, float32" if device.type == "cuda" else "paper", [], memory=True)
     training: dict[tuple, float] = {}
-    quick_train = [
-        "--image-size",
-        "96",
-        "176",
-        "--batch-size",
-        "4",
-        "--train-frames",
-        "3",
-        "--eval-frames",
-        "3",
-        "--steps",
-        "3",
-    ]
+    quick_train = "--image-size 96 176 --batch-size 4 --train-frames 3 --eval-frames 3 --steps 3".split()
     r = run_script("model_step.py", [*quick_train, *common], args.threads)
     training[(96, 176)] = r["train_clips_per_s"]
     rows += training_rows(r, "quickstart")
     if not args.quick and (device.type == "cuda" or args.paper_training):
-        paper_train = [
-            "--model",
-            "configs/model/deeplab.yaml",
-            "--image-size",
-            "448",
-            "800",
-            "--batch-size",
-            "2",
-            "--train-frames",
-            "4",
-            "--eval-frames",
-            "5",
-            "--steps",
-            "3",
-        ]
+        paper_train = (
+            "--model configs/model/deeplab.yaml --image-size 448 800 --batch-size 2 --train-frames 4".split()
+        )
+        # on a CPU a paper-sized step takes minutes: one timed step, no evaluation pass
+        paper_train += (
+            ["--eval-frames", "5", "--steps", "3"]
+            if device.type == "cuda"
+            else ["--eval-frames", "0", "--steps", "1"]
+        )
         paper_train += ["--bf16"] if device.type == "cuda" else []
         r = run_script("model_step.py", [*paper_train, *common], args.threads)
         training[(448, 800)] = r["train_clips_per_s"]
@@ -226,7 +212,7 @@ def main(argv: list[str] | None = None) -> str:
     if not args.skip_data:
         r = run_script(
             "labels_and_loading.py",
-            ["--scenes", "2", "--frames", "10", "--clips", "12", "--loading", "448x800x5", "96x176x3"],
+            ["--scenes", "2", "--frames", "20", "--clips", "20", "--loading", "448x800x5", "96x176x3"],
             args.threads,
         )
         rows += data_rows(r, training)

@@ -163,7 +163,8 @@ def bench_memory(name: str, variant: str, args, device: torch.device) -> dict:
         else:
             for _ in range(s.n if variant == "stream" else 2):
                 s.push(variant)
-    return {"size": name, "variant": variant, "memory_mb": round(mem.mb, 1)}
+    buffer_mb = s.stream.buffered_bytes / 2**20 if variant == "stream" else 0.0
+    return {"size": name, "variant": variant, "memory_mb": round(mem.mb, 1), "buffer_mb": round(buffer_mb, 1)}
 
 
 def report(r: dict) -> list[str]:
@@ -223,6 +224,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
             r = bench_memory(name, args.memory, args, device)
             print(
                 f"{name}: peak memory of {args.memory} inference: {r['memory_mb']:.0f} MiB above the models"
+                + (f" (ring buffer {r['buffer_mb']:.1f} MiB)" if args.memory == "stream" else "")
             )
         else:
             r = bench_size(name, args, device)

@@ -187,6 +187,11 @@ class BEVStream:
         """Frames in the ring buffer."""
         return len(self._frames)
 
+    @property
+    def buffered_bytes(self) -> int:
+        """Memory held by the ring buffer's encodings."""
+        return sum(v.numel() * v.element_size() for f in self._frames for v in f.encoding if v is not None)
+
     def autocast_context(self):
         """The autocast context the stream runs the network in (a null context in float32)."""
         if self.autocast is None:
