@@ -93,14 +93,10 @@ def sample_picture(
         first, rest = [_caption(np.ascontiguousarray(only), "prediction")], []
     th, tw = first[0].shape[:2]
     title = " ".join(s for s in (sample.scene, sample.token) if s)
-    slot = (
-        _caption(_letterbox(camera, (th, 2 * tw + GAP)), title)
-        if title
-        else _letterbox(camera, (th, 2 * tw + GAP))
-    )
-    row = tile_sheet([slot], 1, GAP)
-    for tile in first:
-        row = np.concatenate([row, tile_sheet([tile], 1, GAP)], axis=1)
+    slot = _letterbox(camera, (th, 2 * tw + GAP))  # the camera spans two tiles
+    if title:
+        slot = _caption(slot, title)
+    row = np.concatenate([np.pad(t, ((0, GAP), (0, GAP), (0, 0))) for t in (slot, *first)], axis=1)
     if not rest:
         return row
     sheet = tile_sheet(rest, max(columns, 1), GAP)

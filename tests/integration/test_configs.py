@@ -17,6 +17,7 @@ REPO = Path(__file__).resolve().parents[2]
 CONFIGS = REPO / "configs"
 ALL = sorted(p.relative_to(CONFIGS).as_posix() for p in CONFIGS.rglob("*.yaml"))
 
+
 @pytest.fixture(scope="session")
 def tiny_av2(tmp_path_factory) -> dict:
     """The synthetic world's ``tiny`` preset in Argoverse 2 format (1 train + 1 val log of 11 sweeps, every
