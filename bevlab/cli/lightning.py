@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import sys
 from collections.abc import Sequence
 from typing import Any
@@ -9,6 +10,8 @@ from typing import Any
 from lightning.pytorch.cli import LightningArgumentParser, LightningCLI
 
 from bevlab.data.base import BEVDataModule
+
+log = logging.getLogger("bevlab")
 
 DATA_LINKS: dict[str, str] = {
     "class_names": "model.init_args.class_names",
@@ -60,6 +63,52 @@ class BEVLabCLI(LightningCLI):
             parser.link_arguments(
                 "data", target, compute_fn=_data_attribute(attribute), apply_on="instantiate"
             )
+        # every subcommand has it, so that a run's saved config.yaml (from fit) also parses for test
+        parser.add_argument(
+            "--results",
+            type=str | None,
+            default=None,
+            help="validate/test: write the IoU results (per class and means, visible and FOV settings) to this "
+            "JSON file (layout: bevlab.metrics.results)",
+        )
+
+    def _parse_ckpt_path(self) -> None:
+        """The model is built from the given configs and options; ``--ckpt_path`` provides its weights.
+
+        Lightning >= 2.3 parses the checkpoint's hyperparameters over the parsed config here, so options given
+        on the command line, such as ``bevlab test --config run/config.yaml --ckpt_path X
+        --model.init_args.eval_pose_noise_std 0.5`` or ``thresholds``, would be silently replaced by the values
+        the run was trained with. bevlab's model is always configured (subclass mode), from the run's saved
+        ``config.yaml`` when evaluating a run, so the checkpoint adds nothing but that override: skip it. A
+        config that does not match the checkpoint's architecture fails when the weights load.
+        """
+
+    def _write_results(self) -> None:
+        path = self.config[self.subcommand].get("results")
+        if not path:
+            return
+        from bevlab.metrics import write_results
+
+        stage = "val" if self.subcommand == "validate" else "test"
+        results = getattr(self.model, "evaluation_results", {}).get(stage)
+        if results is None:
+            raise RuntimeError(
+                f"--results {path}: the model computed no {stage} IoU results (is it a BEVSegmentationTask, "
+                "and did the data module yield any batch?)"
+            )
+        if self.trainer.is_global_zero:
+            write_results(path, results)
+            log.info("IoU results written to %s", path)
+
+    def before_fit(self) -> None:
+        if self.config["fit"].get("results"):
+            raise ValueError("--results applies to validate and test, not fit")
+
+    def after_validate(self) -> None:
+        self._write_results()
+
+    def after_test(self) -> None:
+        self._write_results()
 
 
 def run_lightning_cli(args: Sequence[str] | None, run: bool = True) -> BEVLabCLI:

@@ -1,6 +1,17 @@
 """The IoU protocol of SPEC §2 (one implementation, used by training, test and the ablation tables)."""
 
 from bevlab.metrics.iou import MEAN_GROUPS, SETTINGS, BEVIoU, class_thresholds
+from bevlab.metrics.results import RESULTS_FORMAT, iou_results, read_results, write_results
 from bevlab.metrics.table import iou_table
 
-__all__ = ["BEVIoU", "MEAN_GROUPS", "SETTINGS", "class_thresholds", "iou_table"]
+__all__ = [
+    "BEVIoU",
+    "MEAN_GROUPS",
+    "RESULTS_FORMAT",
+    "SETTINGS",
+    "class_thresholds",
+    "iou_results",
+    "iou_table",
+    "read_results",
+    "write_results",
+]

@@ -59,7 +59,7 @@ class BEVIoU(Metric):
     ``update(logits, labels, fov, visible, valid)``: ``logits`` ``b K h w`` (float), ``labels`` ``b K h w``
     (bool), masks ``b h w`` (bool). ``compute()`` returns ``{"iou/<class>": ..., "mean": ..., "4-Mean": ...}``
     (0-dim tensors; NaN for classes without ground truth). ``tp``, ``fp``, ``fn`` and ``gt`` (ground-truth
-    cells) are the summed ``K`` counts.
+    cells) are the summed ``K`` counts; ``samples`` counts the evaluated BEV maps.
     """
 
     full_state_update = False
@@ -87,6 +87,7 @@ class BEVIoU(Metric):
         self._occlusion = self.class_names.index(OCCLUSION) if OCCLUSION in self.class_names else None
         for name in ("tp", "fp", "fn", "gt"):
             self.add_state(name, default=torch.zeros(k, dtype=torch.long), dist_reduce_fx="sum")
+        self.add_state("samples", default=torch.zeros((), dtype=torch.long), dist_reduce_fx="sum")
 
     def update(
         self,
@@ -113,6 +114,7 @@ class BEVIoU(Metric):
         self.fp += (pred & ~truth & region).sum(dim=(0, 2, 3))
         self.fn += (~pred & truth & region).sum(dim=(0, 2, 3))
         self.gt += (truth & region).sum(dim=(0, 2, 3))
+        self.samples += logits.shape[0]
 
     def per_class(self) -> torch.Tensor:
         """``K`` IoU values (float64), NaN where the class has no ground-truth cell."""

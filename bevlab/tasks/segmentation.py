@@ -21,7 +21,7 @@ from rich.console import Console
 from bevlab.data.protocol import OCCLUSION
 from bevlab.geometry import BEVGrid
 from bevlab.losses import BEVSegmentationLoss, LossWeights, alpha_from_frequencies
-from bevlab.metrics import BEVIoU, class_thresholds, iou_table
+from bevlab.metrics import BEVIoU, class_thresholds, iou_results, iou_table
 from bevlab.models.aggregators import MaskedMax
 from bevlab.models.backbones import ResNetBackbone
 from bevlab.models.base import Backbone, BEVDecoder, ImageBranch, TemporalAggregator
@@ -140,6 +140,9 @@ class BEVSegmentationTask(L.LightningModule):
         self.monitor = monitor
         self.val_images = val_images
         self._panels: list = []
+        self.evaluation_results: dict[str, dict] = {}
+        """The last computed IoU results per stage (``val``/``test``), in the layout of
+        :func:`bevlab.metrics.iou_results` (``bevlab validate/test --results FILE`` writes them)."""
 
     # ------------------------------------------------------------------------------------------------ steps
     def forward(self, batch: Mapping[str, torch.Tensor]) -> BEVNetOutput:
@@ -216,6 +219,7 @@ class BEVSegmentationTask(L.LightningModule):
                     name = f"{stage}/{key}{s}"
                 values[name] = value.float()
         self.log_dict(values, sync_dist=False)
+        self.evaluation_results[stage] = iou_results(metrics, stage, self._split_name(stage))
         trainer = self._trainer
         if trainer is not None and trainer.is_global_zero and not trainer.sanity_checking:
             Console().print(iou_table(metrics, split=self._split_name(stage)))

@@ -15,7 +15,13 @@ from bevlab.data.protocol import STATIC_CLASSES
 
 REPO = Path(__file__).resolve().parents[2]
 CONFIGS = REPO / "configs"
-ALL = sorted(p.relative_to(CONFIGS).as_posix() for p in CONFIGS.rglob("*.yaml"))
+GRIDS = CONFIGS / "ablations"  # its top-level files are ablation grids and sweeps/ holds sweep lists (not configs;
+# tests/unit/ablation/test_shipped_grids.py checks them)
+ALL = sorted(
+    p.relative_to(CONFIGS).as_posix()
+    for p in CONFIGS.rglob("*.yaml")
+    if p.parent != GRIDS and GRIDS / "sweeps" not in p.parents
+)
 
 SCENES = ["scene-0001", "scene-0002"]
 

@@ -1,0 +1,359 @@
+"""The grid's results: ``results.csv`` (one row per run), ``sweeps.csv`` (one row per run and sweep point),
+``results.md`` (tables laid out like the paper's) and ``sweeps.png`` (IoU against each sweep axis).
+
+What ran is read from each run's SAVED config (``config.yaml`` written by ``bevlab fit``), never from the grid
+file; the numbers are the ``results.json`` files ``bevlab test --results`` wrote (the task's IoU metrics).
+"""
+
+from __future__ import annotations
+
+import csv
+import importlib
+import math
+import statistics
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from bevlab.ablation.grid import Grid
+from bevlab.ablation.plan import MAIN_EVAL, Run, read_status
+from bevlab.metrics import read_results
+
+SHORT_NAMES = {
+    "drivable_area": "drivable",
+    "ped_crossing": "crossing",
+    "walkway": "walkway",
+    "carpark": "carpark",
+    "road_segment": "road segment",
+    "lane": "lane",
+    "occlusion": "occlusion",
+    "car": "car",
+    "truck": "truck",
+    "bus": "bus",
+    "trailer": "trailer",
+    "construction_vehicle": "cons. veh.",
+    "pedestrian": "pedestrian",
+    "motorcycle": "motorcycle",
+    "bicycle": "bicycle",
+    "traffic_cone": "traffic cone",
+    "barrier": "barrier",
+}
+"""Column headers of results.md (the paper's)."""
+
+SETTING_TITLES = {
+    "visible": "visible setting (occluded cells excluded; the paper's standard)",
+    "fov": "FOV setting (every cell in the field of view; the paper's \"(F)\")",
+}
+
+
+# ---------------------------------------------------------------------------------------- what ran
+def _class(spec: Any) -> str | None:
+    if isinstance(spec, dict):
+        return spec.get("class_path")
+    return spec if isinstance(spec, str) else None
+
+
+def _reference_only(class_path: str) -> bool:
+    """Whether an aggregator class encodes the reference frame only (its ``reference_only`` flag)."""
+    module, _, name = class_path.rpartition(".")
+    try:
+        return bool(getattr(getattr(importlib.import_module(module), name), "reference_only", False))
+    except (ImportError, AttributeError, ValueError):
+        return name == "ReferenceOnly"
+
+
+def backbone_label(spec: Any) -> str:
+    """``resnet18 (2 stages)``, ``DeepLabV3+ ResNet-50``, or the class name of another backbone."""
+    class_path = _class(spec) or "bevlab.models.ResNetBackbone"
+    args = (spec.get("init_args") if isinstance(spec, dict) else None) or {}
+    name = class_path.rpartition(".")[2]
+    if name == "ResNetBackbone":
+        stages = args.get("stages", 2)
+        return f"{args.get('name', 'resnet18')}" + ("" if stages == 4 else f" ({stages} stages)")
+    if name == "DeepLabV3PlusResNet50":
+        return "DeepLabV3+ ResNet-50"
+    return name
+
+
+def components(config: dict) -> dict[str, Any]:
+    """The components of a run from its saved ``config.yaml`` (as a dict): Image, BEV, Temp, Post (bools),
+    Backbone (label) and the settings a reader of the table needs."""
+    model = (config.get("model") or {}).get("init_args") or {}
+    data = (config.get("data") or {}).get("init_args") or {}
+    aggregator = _class(model.get("aggregator")) or "bevlab.models.MaskedMax"
+    image = model.get("image_branch", "default") is not None
+    return {
+        "Image": image,
+        "BEV": model.get("bev_decoder", "default") is not None,
+        "Temp": not _reference_only(aggregator),
+        "Post": bool(model.get("post_mean", False)),
+        "Backbone": backbone_label(model.get("backbone")),
+        "aggregator": aggregator.rpartition(".")[2],
+        "classes": data.get("classes"),
+        "image_size": "x".join(str(v) for v in data.get("image_size") or []),
+        "train_frames": data.get("train_num_frames"),
+        "eval_frames": data.get("eval_num_frames"),
+        "eval_gap": "-".join(str(v) for v in data.get("eval_gap") or []),
+        "max_epochs": (config.get("trainer") or {}).get("max_epochs"),
+    }
+
+
+# ------------------------------------------------------------------------------------------- records
+def _metric_columns(results: dict) -> dict[str, float | None]:
+    out: dict[str, float | None] = {}
+    for setting, prefix in (("visible", ""), ("fov", "fov/")):
+        values = results["settings"].get(setting)
+        if values is None:
+            continue
+        for name, v in values["iou"].items():
+            out[f"{prefix}iou/{name}"] = v
+        for name, v in values["means"].items():
+            out[f"{prefix}{name}"] = v
+    return out
+
+
+def collect(runs: Sequence[Run]) -> tuple[list[dict], list[dict]]:
+    """``(records, sweep_records)``: one record per run (main test) and one per run and sweep point."""
+    records, sweep_records = [], []
+    for run in runs:
+        status = read_status(run)
+        fit = status.get("fit") or {}
+        base: dict[str, Any] = {"row": run.row.name, "seed": run.seed}
+        config = {}
+        if run.saved_config.is_file():
+            config = yaml.safe_load(run.saved_config.read_text()) or {}
+            base.update(components(config))
+        evals = status.get("evaluations") or {}
+        main = evals.get(MAIN_EVAL) or {}
+        record = {**base, "status": "not run", "error": status.get("error") or fit.get("error")}
+        if fit.get("status") == "failed":
+            record["status"] = "failed (fit)"
+        elif fit.get("status") == "running":
+            record["status"] = "unfinished"
+        elif main.get("status") == "failed":
+            record.update(status="failed (test)", error=main.get("error"))
+        elif main.get("status") == "done":
+            results = read_results(main["results"])
+            record.update(status="done", split=results["split"], samples=results["samples"])
+            record.update(_metric_columns(results))
+        record.update(
+            fit_seconds=fit.get("seconds"),
+            test_seconds=main.get("seconds"),
+            checkpoint=fit.get("checkpoint"),
+            config=str(run.saved_config) if config else None,
+            folder=str(run.dir),
+        )
+        records.append(record)
+        for evaluation in run.evaluations[1:]:
+            ev = evals.get(evaluation.name) or {}
+            rec = {"row": run.row.name, "seed": run.seed, "sweep": evaluation.sweep, "x": evaluation.x}
+            rec.update(status=ev.get("status", "not run"), error=ev.get("error"), seconds=ev.get("seconds"))
+            if ev.get("status") == "done":
+                results = read_results(ev["results"])
+                rec["samples"] = results["samples"]
+                rec.update(_metric_columns(results))
+            sweep_records.append(rec)
+    return records, sweep_records
+
+
+def write_csv(path: Path, records: Sequence[dict]) -> Path:
+    """A CSV with the union of the records' keys (first-seen order); IoU values are fractions in [0, 1]."""
+    columns: list[str] = []
+    for r in records:
+        columns += [k for k in r if k not in columns]
+    with open(path, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=columns)
+        writer.writeheader()
+        for r in records:
+            writer.writerow({k: _csv_value(r.get(k)) for k in columns})
+    return path
+
+
+def _csv_value(v: Any) -> Any:
+    if v is None:
+        return ""
+    if isinstance(v, float):
+        return f"{v:.6g}"
+    return v
+
+
+# ------------------------------------------------------------------------------------------- tables
+def mean_columns(records: Sequence[dict]) -> list[str]:
+    """The paper's means for the class setting: 4-Mean and 7-Mean (static), the 14-class mean (static+object),
+    else the mean over the predicted classes."""
+    keys = {k for r in records for k in r}
+    if "7-Mean" in keys:
+        return ["4-Mean", "7-Mean"]
+    if "14-Mean" in keys:
+        return ["14-Mean"]
+    return ["mean"]
+
+
+def primary_metric(records: Sequence[dict]) -> str:
+    return mean_columns(records)[-1]
+
+
+def _stats(values: Sequence[float | None]) -> tuple[float, float | None, int] | None:
+    present = [v for v in values if v is not None and not (isinstance(v, float) and math.isnan(v))]
+    if not present:
+        return None
+    std = statistics.stdev(present) if len(present) > 1 else None
+    return statistics.fmean(present), std, len(present)
+
+
+def _fmt(stats: tuple[float, float | None, int] | None, bold: bool = False) -> str:
+    if stats is None:
+        return "n/a"
+    mean, std, _ = stats
+    text = f"{100 * mean:.1f}" + (f" ± {100 * std:.1f}" if std is not None else "")
+    return f"**{text}**" if bold else text
+
+
+def _class_names(records: Sequence[dict]) -> list[str]:
+    names: list[str] = []
+    for r in records:
+        names += [k[4:] for k in r if k.startswith("iou/") and k[4:] not in names]
+    return names
+
+
+def component_table(records: Sequence[dict], rows: Sequence[str], columns: Sequence[str], setting: str) -> str:
+    """A markdown table: one line per grid row (mean ± std over its seeds), component columns, per-class IoU
+    and the means, in percent; the best value of every column in bold."""
+    prefix = "" if setting == "visible" else "fov/"
+    classes = _class_names(records)
+    metrics = [f"{prefix}iou/{c}" for c in classes] + [f"{prefix}{m}" for m in mean_columns(records)]
+    done = [r for r in records if r.get("status") == "done"]
+    by_row = {name: [r for r in done if r["row"] == name] for name in rows}
+    stats = {name: {m: _stats([r.get(m) for r in rs]) for m in metrics} for name, rs in by_row.items()}
+    best = {}
+    for m in metrics:
+        values = [s[m][0] for s in stats.values() if s[m] is not None]
+        best[m] = max(values) if values else None
+    headers = ["row", *columns, *(SHORT_NAMES.get(c, c) for c in classes)]
+    headers += ["Mean" if m == "14-Mean" else m for m in mean_columns(records)]
+    lines = ["| " + " | ".join(headers) + " |", "|" + "|".join([":--", *[":-:"] * (len(headers) - 1)]) + "|"]
+    seeds = max((len({r["seed"] for r in records if r["row"] == n}) for n in rows), default=0)
+    for name in rows:
+        rs = by_row[name]
+        label = name if len(rs) == seeds else f"{name} ({len(rs)} of {seeds} seeds)"
+        first = rs[0] if rs else next((r for r in records if r["row"] == name), {})
+        cells = [label]
+        for c in columns:
+            value = first.get(c)
+            cells.append(("✓" if value else "") if isinstance(value, bool) else str(value or ""))
+        for m in metrics:
+            s = stats[name][m]
+            cells.append(_fmt(s, bold=s is not None and best[m] is not None and len(rows) > 1 and s[0] == best[m]))
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def sweep_table(sweep_records: Sequence[dict], sweep: str, metric: str) -> str:
+    recs = [r for r in sweep_records if r["sweep"] == sweep]
+    xs = sorted({r["x"] for r in recs})
+    rows = list(dict.fromkeys(r["row"] for r in recs))
+    lines = ["| row | " + " | ".join(f"{x:g}" for x in xs) + " |", "|:--|" + "|".join([":-:"] * len(xs)) + "|"]
+    for name in rows:
+        cells = []
+        for x in xs:
+            values = [r.get(metric) for r in recs if r["row"] == name and r["x"] == x and r["status"] == "done"]
+            cells.append(_fmt(_stats(values)))
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def plot_sweeps(path: Path, grid: Grid, sweep_records: Sequence[dict], metric: str) -> Path | None:
+    """One panel per sweep: ``metric`` (percent) against the sweep's x, a line per row, std over seeds as
+    error bars (the paper's Fig. "ablation")."""
+    sweeps = [s for s in grid.sweeps if any(r["sweep"] == s.name and r["status"] == "done" for r in sweep_records)]
+    if not sweeps:
+        return None
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(sweeps), figsize=(4.2 * len(sweeps), 3.4), squeeze=False)
+    for ax, sweep in zip(axes[0], sweeps, strict=True):
+        recs = [r for r in sweep_records if r["sweep"] == sweep.name and r["status"] == "done"]
+        for name in dict.fromkeys(r["row"] for r in recs):
+            xs, ys, es = [], [], []
+            for x in sorted({r["x"] for r in recs if r["row"] == name}):
+                s = _stats([r.get(metric) for r in recs if r["row"] == name and r["x"] == x])
+                if s is not None:
+                    xs.append(x), ys.append(100 * s[0]), es.append(100 * (s[1] or 0.0))
+            ax.errorbar(xs, ys, yerr=es, marker="o", capsize=3, label=name)
+        ax.set_xlabel(sweep.label)
+        ax.set_ylabel(f"{metric} IoU [%]")
+        ax.grid(alpha=0.3)
+    axes[0][0].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def write_markdown(
+    path: Path, grid: Grid, records: Sequence[dict], sweep_records: Sequence[dict], command: str,
+    plot: Path | None,
+) -> Path:  # fmt: skip
+    rows = list(dict.fromkeys(r["row"] for r in records))
+    done = [r for r in records if r.get("status") == "done"]
+    seeds = sorted({r["seed"] for r in records})
+    lines = [f"# {grid.title}", "", "Made by `bevlab ablate` with:", "", "```bash", command, "```", ""]
+    if done:
+        split = done[0].get("split", "?")
+        samples = sorted({r.get("samples") for r in done})
+        lines += [
+            f"IoU [%] on `{split}` ({', '.join(map(str, samples))} clips), mean ± sample std over seeds "
+            f"{', '.join(map(str, seeds))}; best value per column in bold. Components are read from each "
+            "run's saved config.yaml. Per-run numbers: results.csv.",
+            "",
+        ]
+    for setting in ("visible", "fov"):
+        if setting == "fov" and not any(k.startswith("fov/") for r in done for k in r):
+            continue
+        title = SETTING_TITLES[setting]
+        lines += [f"## {title[0].upper()}{title[1:]}", ""]
+        lines += [component_table(records, rows, grid.columns, setting), ""]
+    metric = primary_metric(done or records)
+    sweep_names = [s for s in grid.sweeps if any(r["sweep"] == s.name for r in sweep_records)]
+    if sweep_names:
+        lines += ["## Sweeps (evaluation-time axes of the trained runs)", ""]
+        lines += [f"{metric} IoU [%], visible setting, mean ± std over seeds (sweeps.csv has every class).", ""]
+        for sweep in sweep_names:
+            lines += [f"### {sweep.name}: {sweep.label}", "", sweep_table(sweep_records, sweep.name, metric), ""]
+        if plot is not None:
+            lines += [f"![sweeps]({plot.name})", ""]
+    lines += ["## Runs", "", "| row | seed | status | fit [min] | test [min] | folder |", "|:--|:-:|:--|--:|--:|:--|"]
+    for r in records:
+        fit = f"{r['fit_seconds'] / 60:.1f}" if r.get("fit_seconds") else ""
+        test = f"{r['test_seconds'] / 60:.1f}" if r.get("test_seconds") else ""
+        folder = Path(r["folder"])
+        lines.append(f"| {r['row']} | {r['seed']} | {r['status']} | {fit} | {test} | `{folder.parent.name}/{folder.name}` |")
+    failed = [r for r in records if r.get("error")] + [r for r in sweep_records if r.get("error")]
+    if failed:
+        lines += ["", "Errors:", ""]
+        for r in failed:
+            where = f"{r['row']} / seed {r['seed']}" + (f" / {r['sweep']}={r['x']:g}" if r.get("sweep") else "")
+            lines.append(f"- {where}: {r['error']}")
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def write_report(out: Path, grid: Grid, runs: Sequence[Run], command: str) -> dict[str, Path]:
+    """Collect every run and write results.csv, sweeps.csv (when the grid has sweeps), sweeps.png and
+    results.md into ``out``."""
+    records, sweep_records = collect(runs)
+    files = {"results.csv": write_csv(out / "results.csv", records)}
+    plot = None
+    if sweep_records:
+        files["sweeps.csv"] = write_csv(out / "sweeps.csv", sweep_records)
+        done = [r for r in records if r.get("status") == "done"]
+        plot = plot_sweeps(out / "sweeps.png", grid, sweep_records, primary_metric(done or sweep_records))
+        if plot is not None:
+            files["sweeps.png"] = plot
+    files["results.md"] = write_markdown(out / "results.md", grid, records, sweep_records, command, plot)
+    return files
