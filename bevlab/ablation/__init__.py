@@ -11,12 +11,15 @@ See docs/ablation.md.
 
 from __future__ import annotations
 
+import contextlib
 import datetime
 import json
 import logging
 import shlex
+import signal
 import subprocess
 import sys
+import threading
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -83,15 +86,38 @@ def run_grid(
     out.mkdir(parents=True, exist_ok=True)
     _write_grid_record(out, grid, runs, command, slots)
     _setup(grid, out)
-    with _Display(runs, enabled=progress) as display:
-        runner = Runner(slots, launcher, test_launcher, resume=resume, on_event=display.event)
-        runner.run_all(runs)
+    try:
+        with _Display(runs, enabled=progress) as display, _sigterm_as_interrupt():
+            runner = Runner(slots, launcher, test_launcher, resume=resume, on_event=display.event)
+            runner.run_all(runs)
+    except KeyboardInterrupt:
+        write_report(out, grid, runs, command)
+        log.error("grid %s interrupted: the report holds what finished; --resume continues it", out)
+        return 130
     files = write_report(out, grid, runs, command)
     failed = _failures(runs)
     log.info("grid %s: %d runs, %d failures; %s", out, len(runs), len(failed), ", ".join(map(str, files.values())))
     for line in failed:
         log.error(line)
     return 1 if failed else 0
+
+
+@contextlib.contextmanager
+def _sigterm_as_interrupt():
+    """SIGTERM (kill, SLURM's time limit) stops the grid like Ctrl-C: running subprocesses are terminated and
+    ``--resume`` continues their runs later."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    previous = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def _print_plan(grid: Grid, runs: Sequence[Run], launcher: list[str], test_launcher: list[str]) -> None:

@@ -179,9 +179,14 @@ class Runner:
         and ``--resume`` continues them)."""
         self._stop.set()
         with self._lock:
-            for proc in list(self._procs):
-                if proc.poll() is None:
-                    proc.terminate()
+            procs = [p for p in self._procs if p.poll() is None]
+        for proc in procs:
+            proc.terminate()
+        for proc in procs:  # Lightning finishes its step first; give it a while, then kill
+            try:
+                proc.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                proc.kill()
 
     # -------------------------------------------------------------------------------------------- a run
     def run_one(self, run: Run, slot: Slot) -> dict:

@@ -1,11 +1,12 @@
-# CPU-sized training of the ablation grids (*_cpu.yaml): 4 epochs of 125 batches of 4 clips (500 steps, about
-# 1.3 passes over the 1520 training clips of 38 scenes), validation on the first 20 batches (80 clips) after each epoch to
-# pick the best checkpoint; the grid then tests it on the whole validation split. lr 1e-3 (the paper: 1e-4 over
-# 30 epochs on a GPU) as in the quickstart.
+# CPU-sized training of the ablation grids (*_cpu.yaml), sized so that the 14 runs of static_cpu.yaml and their
+# tests fit in about 3 hours on 2 shared CPU cores: 3 epochs of 100 batches of 4 clips (300 steps, 1200 of the
+# 1520 training clips of 38 scenes), validation on the first 10 batches (40 clips) after each epoch to pick the
+# best checkpoint; the grid then tests it on the whole validation split. lr 1e-3 (the paper: 1e-4 over 30 epochs
+# on a GPU), as in the quickstart.
 trainer:
-  max_epochs: 4
-  limit_train_batches: 125
-  limit_val_batches: 20
+  max_epochs: 3
+  limit_train_batches: 100
+  limit_val_batches: 10
   num_sanity_val_steps: 0
   log_every_n_steps: 25
 model:

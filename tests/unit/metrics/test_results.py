@@ -1,0 +1,51 @@
+"""The machine-readable IoU results (bevlab test --results) against hand-counted cells."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+import torch
+
+from bevlab.metrics import BEVIoU, iou_results, read_results, write_results
+
+NAMES = ("drivable_area", "carpark")
+
+
+def _metrics() -> list[BEVIoU]:
+    """One 2 x 2 map: drivable area has TP 1, FP 1, FN 1 visible (IoU 1/3) and one more TP in an occluded cell
+    (FOV: 2/4); carpark has no ground truth (NaN -> null)."""
+    logits = torch.full((1, 2, 2, 2), -5.0)
+    labels = torch.zeros(1, 2, 2, 2, dtype=torch.bool)
+    logits[0, 0, 0, 0], labels[0, 0, 0, 0] = 5.0, True  # TP
+    logits[0, 0, 0, 1] = 5.0  # FP
+    labels[0, 0, 1, 0] = True  # FN
+    logits[0, 0, 1, 1], labels[0, 0, 1, 1] = 5.0, True  # TP, occluded
+    fov = torch.ones(1, 2, 2, dtype=torch.bool)
+    visible = fov.clone()
+    visible[0, 1, 1] = False
+    metrics = [BEVIoU(NAMES, s) for s in ("visible", "fov")]
+    for m in metrics:
+        m.update(logits, labels, fov, visible, fov)
+    return metrics
+
+
+def test_results_hold_the_metric_values_and_counts(tmp_path):
+    results = iou_results(_metrics(), "test", "test (my split)")
+    assert results["classes"] == list(NAMES) and results["samples"] == 1 and results["split"] == "test (my split)"
+    visible, fov = results["settings"]["visible"], results["settings"]["fov"]
+    assert visible["iou"] == {"drivable_area": pytest.approx(1 / 3), "carpark": None}
+    assert fov["iou"]["drivable_area"] == pytest.approx(2 / 4)
+    assert visible["means"]["mean"] == pytest.approx(1 / 3)  # carpark is left out of the mean
+    assert visible["gt_cells"] == {"drivable_area": 2, "carpark": 0}
+    assert fov["gt_cells"]["drivable_area"] == 3
+    path = write_results(tmp_path / "sub" / "results.json", results)
+    assert read_results(path) == json.loads(json.dumps(results))
+
+
+def test_reading_another_file_is_a_clear_error(tmp_path):
+    (tmp_path / "x.json").write_text('{"a": 1}')
+    with pytest.raises(ValueError, match="x.json: not a bevlab-iou-results"):
+        read_results(tmp_path / "x.json")
+    with pytest.raises(ValueError, match="missing.json: unreadable"):
+        read_results(tmp_path / "missing.json")
