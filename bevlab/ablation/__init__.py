@@ -31,6 +31,7 @@ from bevlab.ablation.runner import GridRunError, Runner, Slot, best_checkpoint, 
 log = logging.getLogger("bevlab.ablation")
 
 __all__ = [
+    "MAIN_EVAL",
     "Evaluation",
     "Grid",
     "GridError",
@@ -96,7 +97,9 @@ def run_grid(
         return 130
     files = write_report(out, grid, runs, command)
     failed = _failures(runs)
-    log.info("grid %s: %d runs, %d failures; %s", out, len(runs), len(failed), ", ".join(map(str, files.values())))
+    log.info(
+        "grid %s: %d runs, %d failures; %s", out, len(runs), len(failed), ", ".join(map(str, files.values()))
+    )
     for line in failed:
         log.error(line)
     return 1 if failed else 0
@@ -128,7 +131,9 @@ def _print_plan(grid: Grid, runs: Sequence[Run], launcher: list[str], test_launc
         print(shlex.join(run.fit_command(launcher)))
         for evaluation in run.evaluations:
             cmd = run.test_command(evaluation, Path("<best checkpoint>"), test_launcher)
-            print(shlex.join(cmd) + (f"   # with {json.dumps(evaluation.config)}" if evaluation.config else ""))
+            print(
+                shlex.join(cmd) + (f"   # with {json.dumps(evaluation.config)}" if evaluation.config else "")
+            )
 
 
 def _check_out(out: Path, runs: Sequence[Run], resume: bool) -> None:
@@ -146,7 +151,9 @@ def _check_out(out: Path, runs: Sequence[Run], resume: bool) -> None:
             )
 
 
-def _write_grid_record(out: Path, grid: Grid, runs: Sequence[Run], command: str, slots: Sequence[Slot]) -> None:
+def _write_grid_record(
+    out: Path, grid: Grid, runs: Sequence[Run], command: str, slots: Sequence[Slot]
+) -> None:
     record = {
         "command": command,
         "started": datetime.datetime.now().isoformat(timespec="seconds"),
@@ -170,7 +177,9 @@ def _setup(grid: Grid, out: Path) -> None:
             f.flush()
             rc = subprocess.call(command, stdout=f, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
             if rc != 0:
-                raise GridRunError(f"setup command 'bevlab {shlex.join(cmd)}' failed (exit code {rc}): see {f.name}")
+                raise GridRunError(
+                    f"setup command 'bevlab {shlex.join(cmd)}' failed (exit code {rc}): see {f.name}"
+                )
 
 
 def _failures(runs: Sequence[Run]) -> list[str]:
@@ -210,7 +219,9 @@ class _Display:
         width = max(len(r.name) for r in runs)
         self.width = width
         for r in runs:
-            self.tasks[id(r)] = self.progress.add_task(f"{r.name:<{width}}  queued", total=1 + len(r.evaluations), start=False)
+            self.tasks[id(r)] = self.progress.add_task(
+                f"{r.name:<{width}}  queued", total=1 + len(r.evaluations), start=False
+            )
             self.done[id(r)] = 0
 
     def __enter__(self) -> _Display:

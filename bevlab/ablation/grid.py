@@ -161,8 +161,12 @@ def load_grid(path: str | Path) -> Grid:
         raise GridError(f"grid {path}: seeds must be a list of integers, got {seeds!r}")
     setup = []
     for i, command in enumerate(ctx.list(raw.get("setup", []), "setup")):
-        if not (isinstance(command, list) and command and all(isinstance(a, (str, int, float)) for a in command)):
-            raise GridError(f"grid {path}: setup[{i}] must be a bevlab command as a list, e.g. [synth, --out, DIR]")
+        if not (
+            isinstance(command, list) and command and all(isinstance(a, (str, int, float)) for a in command)
+        ):
+            raise GridError(
+                f"grid {path}: setup[{i}] must be a bevlab command as a list, e.g. [synth, --out, DIR]"
+            )
         setup.append(tuple(str(a) for a in command))
     test = raw.get("test") or {}
     if not isinstance(test, dict):
@@ -175,7 +179,9 @@ def load_grid(path: str | Path) -> Grid:
     columns = tuple(table.get("columns", COMPONENTS))
     bad = [c for c in columns if c not in COMPONENTS]
     if bad or set(table) - {"columns"}:
-        raise GridError(f"grid {path}: table.columns must be among {list(COMPONENTS)} (got {bad or list(table)})")
+        raise GridError(
+            f"grid {path}: table.columns must be among {list(COMPONENTS)} (got {bad or list(table)})"
+        )
     return Grid(
         path=path,
         title=str(raw.get("title") or path.stem),
@@ -236,9 +242,7 @@ class _Context:
         for axis, options in value.items():
             if not isinstance(options, dict) or not options:
                 raise self.error(f"axes.{axis} must map value names to lists of overlays")
-            choices.append(
-                [(str(n), self.overlays(o, f"axes.{axis}.{n}")) for n, o in options.items()]
-            )
+            choices.append([(str(n), self.overlays(o, f"axes.{axis}.{n}")) for n, o in options.items()])
         rows = []
         for combo in itertools.product(*choices):
             rows.append(Row(", ".join(n for n, _ in combo), tuple(o for _, ovs in combo for o in ovs)))
@@ -271,7 +275,9 @@ class _Context:
         where = f"sweeps[{i}]"
         allowed = {"name", "label", "rows", "points", "option", "values"}
         if not isinstance(value, dict) or "name" not in value or set(value) - allowed:
-            raise self.error(f"{where} must have name and points (or option and values); fields {sorted(allowed)}")
+            raise self.error(
+                f"{where} must have name and points (or option and values); fields {sorted(allowed)}"
+            )
         name = str(value["name"])
         rows = value.get("rows")
         if rows is not None:

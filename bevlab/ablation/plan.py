@@ -103,7 +103,9 @@ class Run:
         h = hashlib.sha256()
         for path in self.configs:
             content = self.inline.get(path)
-            h.update(json.dumps(content, sort_keys=True).encode() if content is not None else path.read_bytes())
+            h.update(
+                json.dumps(content, sort_keys=True).encode() if content is not None else path.read_bytes()
+            )
             h.update(b"\0")
         h.update(json.dumps(self.own_overlay_config(), sort_keys=True).encode())
         return h.hexdigest()[:16]
@@ -133,15 +135,23 @@ class Run:
             cmd += ["--config", str(folder / "overlay.yaml")]
         return [
             *cmd,
-            "--ckpt_path", str(checkpoint),
-            "--results", str(folder / "results.json"),
-            "--trainer.logger", "false",
-            "--trainer.devices", "1",
-            "--trainer.num_nodes", "1",
-            "--trainer.strategy", "auto",
-            "--trainer.enable_progress_bar", "false",
-            "--trainer.default_root_dir", str(folder),
-        ]  # fmt: skip
+            "--ckpt_path",
+            str(checkpoint),
+            "--results",
+            str(folder / "results.json"),
+            "--trainer.logger",
+            "false",
+            "--trainer.devices",
+            "1",
+            "--trainer.num_nodes",
+            "1",
+            "--trainer.strategy",
+            "auto",
+            "--trainer.enable_progress_bar",
+            "false",
+            "--trainer.default_root_dir",
+            str(folder),
+        ]
 
 
 def plan_runs(

@@ -44,7 +44,7 @@ SHORT_NAMES = {
 
 SETTING_TITLES = {
     "visible": "visible setting (occluded cells excluded; the paper's standard)",
-    "fov": "FOV setting (every cell in the field of view; the paper's \"(F)\")",
+    "fov": 'FOV setting (every cell in the field of view; the paper\'s "(F)")',
 }
 
 
@@ -218,7 +218,9 @@ def _class_names(records: Sequence[dict]) -> list[str]:
     return names
 
 
-def component_table(records: Sequence[dict], rows: Sequence[str], columns: Sequence[str], setting: str) -> str:
+def component_table(
+    records: Sequence[dict], rows: Sequence[str], columns: Sequence[str], setting: str
+) -> str:
     """A markdown table: one line per grid row (mean ± std over its seeds), component columns, per-class IoU
     and the means, in percent; the best value of every column in bold."""
     prefix = "" if setting == "visible" else "fov/"
@@ -245,7 +247,9 @@ def component_table(records: Sequence[dict], rows: Sequence[str], columns: Seque
             cells.append(("✓" if value else "") if isinstance(value, bool) else str(value or ""))
         for m in metrics:
             s = stats[name][m]
-            cells.append(_fmt(s, bold=s is not None and best[m] is not None and len(rows) > 1 and s[0] == best[m]))
+            cells.append(
+                _fmt(s, bold=s is not None and best[m] is not None and len(rows) > 1 and s[0] == best[m])
+            )
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
@@ -254,11 +258,16 @@ def sweep_table(sweep_records: Sequence[dict], sweep: str, metric: str) -> str:
     recs = [r for r in sweep_records if r["sweep"] == sweep]
     xs = sorted({r["x"] for r in recs})
     rows = list(dict.fromkeys(r["row"] for r in recs))
-    lines = ["| row | " + " | ".join(f"{x:g}" for x in xs) + " |", "|:--|" + "|".join([":-:"] * len(xs)) + "|"]
+    lines = [
+        "| row | " + " | ".join(f"{x:g}" for x in xs) + " |",
+        "|:--|" + "|".join([":-:"] * len(xs)) + "|",
+    ]
     for name in rows:
         cells = []
         for x in xs:
-            values = [r.get(metric) for r in recs if r["row"] == name and r["x"] == x and r["status"] == "done"]
+            values = [
+                r.get(metric) for r in recs if r["row"] == name and r["x"] == x and r["status"] == "done"
+            ]
             cells.append(_fmt(_stats(values)))
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
@@ -267,7 +276,9 @@ def sweep_table(sweep_records: Sequence[dict], sweep: str, metric: str) -> str:
 def plot_sweeps(path: Path, grid: Grid, sweep_records: Sequence[dict], metric: str) -> Path | None:
     """One panel per sweep: ``metric`` (percent) against the sweep's x, a line per row, std over seeds as
     error bars (the paper's Fig. "ablation")."""
-    sweeps = [s for s in grid.sweeps if any(r["sweep"] == s.name and r["status"] == "done" for r in sweep_records)]
+    sweeps = [
+        s for s in grid.sweeps if any(r["sweep"] == s.name and r["status"] == "done" for r in sweep_records)
+    ]
     if not sweeps:
         return None
     import matplotlib
@@ -296,9 +307,13 @@ def plot_sweeps(path: Path, grid: Grid, sweep_records: Sequence[dict], metric: s
 
 
 def write_markdown(
-    path: Path, grid: Grid, records: Sequence[dict], sweep_records: Sequence[dict], command: str,
+    path: Path,
+    grid: Grid,
+    records: Sequence[dict],
+    sweep_records: Sequence[dict],
+    command: str,
     plot: Path | None,
-) -> Path:  # fmt: skip
+) -> Path:
     rows = list(dict.fromkeys(r["row"] for r in records))
     done = [r for r in records if r.get("status") == "done"]
     seeds = sorted({r["seed"] for r in records})
@@ -322,22 +337,40 @@ def write_markdown(
     sweep_names = [s for s in grid.sweeps if any(r["sweep"] == s.name for r in sweep_records)]
     if sweep_names:
         lines += ["## Sweeps (evaluation-time axes of the trained runs)", ""]
-        lines += [f"{metric} IoU [%], visible setting, mean ± std over seeds (sweeps.csv has every class).", ""]
+        lines += [
+            f"{metric} IoU [%], visible setting, mean ± std over seeds (sweeps.csv has every class).",
+            "",
+        ]
         for sweep in sweep_names:
-            lines += [f"### {sweep.name}: {sweep.label}", "", sweep_table(sweep_records, sweep.name, metric), ""]
+            lines += [
+                f"### {sweep.name}: {sweep.label}",
+                "",
+                sweep_table(sweep_records, sweep.name, metric),
+                "",
+            ]
         if plot is not None:
             lines += [f"![sweeps]({plot.name})", ""]
-    lines += ["## Runs", "", "| row | seed | status | fit [min] | test [min] | folder |", "|:--|:-:|:--|--:|--:|:--|"]
+    lines += [
+        "## Runs",
+        "",
+        "| row | seed | status | fit [min] | test [min] | folder |",
+        "|:--|:-:|:--|--:|--:|:--|",
+    ]
     for r in records:
         fit = f"{r['fit_seconds'] / 60:.1f}" if r.get("fit_seconds") else ""
         test = f"{r['test_seconds'] / 60:.1f}" if r.get("test_seconds") else ""
         folder = Path(r["folder"])
-        lines.append(f"| {r['row']} | {r['seed']} | {r['status']} | {fit} | {test} | `{folder.parent.name}/{folder.name}` |")
+        lines.append(
+            f"| {r['row']} | {r['seed']} | {r['status']} | {fit} | {test} "
+            f"| `{folder.parent.name}/{folder.name}` |"
+        )
     failed = [r for r in records if r.get("error")] + [r for r in sweep_records if r.get("error")]
     if failed:
         lines += ["", "Errors:", ""]
         for r in failed:
-            where = f"{r['row']} / seed {r['seed']}" + (f" / {r['sweep']}={r['x']:g}" if r.get("sweep") else "")
+            where = f"{r['row']} / seed {r['seed']}" + (
+                f" / {r['sweep']}={r['x']:g}" if r.get("sweep") else ""
+            )
             lines.append(f"- {where}: {r['error']}")
     path.write_text("\n".join(lines) + "\n")
     return path

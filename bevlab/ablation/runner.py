@@ -91,18 +91,26 @@ def make_slots(parallel: int, gpus: Sequence[str] | None = None, cores: int | No
 
 
 def error_summary(log_file: Path, returncode: int) -> str:
-    """The last error line of a subprocess log (a Python exception or an argument error), else its tail."""
+    """The last error of a subprocess log: a Python exception line, or an argument error (jsonargparse) with
+    its most specific (most indented) detail line; else the log's last lines."""
     try:
-        lines = [ln.strip() for ln in log_file.read_text(errors="replace").splitlines() if ln.strip()]
+        lines = [ln.rstrip() for ln in log_file.read_text(errors="replace").splitlines() if ln.strip()]
     except OSError:
         lines = []
-    pattern = re.compile(r"^(\w+\.)*\w*(Error|Exception|Interrupt)\b|^error:|^RuntimeError|Killed")
+    pattern = re.compile(r"^(\w+\.)*\w*(Error|Exception|Interrupt)\b|^error:|Killed")
     for i in range(len(lines) - 1, -1, -1):
         if pattern.search(lines[i]):
-            # argument errors (jsonargparse) continue on the following lines: keep a few
-            message = " ".join(lines[i : i + 6]) if lines[i].startswith("error:") else lines[i]
-            return f"{message[:500]} (exit code {returncode}; see {log_file})"
-    tail = " | ".join(lines[-2:])[:400]
+            message = lines[i].strip()
+            block = []
+            for line in lines[i + 1 :]:
+                if not line.startswith(" "):
+                    break
+                block.append(line)
+            if message.startswith("error:") and block:
+                detail = max(block, key=lambda ln: len(ln) - len(ln.lstrip()))
+                message = f"{message} ... {detail.strip()}"
+            return f"{message[:600]} (exit code {returncode}; see {log_file})"
+    tail = " | ".join(ln.strip() for ln in lines[-2:])[:400]
     return f"exit code {returncode}: {tail or 'no output'} (see {log_file})"
 
 
@@ -292,7 +300,11 @@ class Runner:
             out.flush()
             try:
                 proc = subprocess.Popen(
-                    command, stdout=out, stderr=subprocess.STDOUT, env=slot.environment(), stdin=subprocess.DEVNULL
+                    command,
+                    stdout=out,
+                    stderr=subprocess.STDOUT,
+                    env=slot.environment(),
+                    stdin=subprocess.DEVNULL,
                 )
             except OSError as err:
                 out.write(f"error: cannot start {command[0]}: {err}\n")

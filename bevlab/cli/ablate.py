@@ -14,37 +14,44 @@ def build_parser() -> ArgumentParser:
     parser = ArgumentParser(
         prog="bevlab ablate",
         description="Train every row of an ablation grid with several seeds (each run: 'bevlab fit', then "
-        "'bevlab test' with the run's saved config and best checkpoint, as subprocesses), evaluate its sweeps, "
-        "and write results.csv, results.md (the paper's table layout) and sweeps.png into --out.",
+        "'bevlab test' with the run's saved config and best checkpoint, as subprocesses), evaluate its "
+        "sweeps, and write results.csv, results.md (the paper's table layout) and sweeps.png into --out.",
     )
     parser.add_argument("--grid", required=True, help="grid file, e.g. configs/ablations/static_cpu.yaml")
     parser.add_argument("--out", required=True, help="output folder (one subfolder per run)")
     parser.add_argument(
-        "--parallel", type=int, default=1,
+        "--parallel",
+        type=int,
+        default=1,
         help="runs at a time: one GPU share each when GPUs are visible (CUDA_VISIBLE_DEVICES), else an equal "
         "share of the CPU cores (OMP_NUM_THREADS)",
-    )  # fmt: skip
+    )
     parser.add_argument(
-        "--resume", action="store_true",
-        help="continue a grid in --out: finished runs and evaluations are kept, failed ones rerun, interrupted "
-        "training continues from last.ckpt",
-    )  # fmt: skip
+        "--resume",
+        action="store_true",
+        help="continue a grid in --out: finished runs and evaluations are kept, failed ones rerun, "
+        "interrupted training continues from last.ckpt",
+    )
     parser.add_argument("--seeds", type=int, nargs="+", default=None, help="seeds (default: the grid's)")
     parser.add_argument("--rows", nargs="+", default=None, help="only these rows of the grid (by name)")
     parser.add_argument(
-        "--overlay", action="append", default=None,
+        "--overlay",
+        action="append",
+        default=None,
         help="extra config file for every run, after the grid's (e.g. your dataroot); repeatable",
-    )  # fmt: skip
+    )
     parser.add_argument("--dry-run", action="store_true", help="print the commands, run nothing")
     parser.add_argument(
-        "--launcher", default=None,
+        "--launcher",
+        default=None,
         help="command that replaces 'python' for bevlab fit, e.g. 'srun -n1 --gpus-per-task 1 python' or "
         "'torchrun --standalone --nproc_per_node 4'",
-    )  # fmt: skip
+    )
     parser.add_argument(
-        "--test-launcher", default=None,
+        "--test-launcher",
+        default=None,
         help="the same for bevlab test, which always runs as one process (exact numbers); default: python",
-    )  # fmt: skip
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress display (log lines only)")
     return parser
 

@@ -68,19 +68,20 @@ class BEVLabCLI(LightningCLI):
             "--results",
             type=str | None,
             default=None,
-            help="validate/test: write the IoU results (per class and means, visible and FOV settings) to this "
+            help="validate/test: write the IoU results (per class and means, visible and FOV settings) to "
+            "this "
             "JSON file (layout: bevlab.metrics.results)",
         )
 
     def _parse_ckpt_path(self) -> None:
         """The model is built from the given configs and options; ``--ckpt_path`` provides its weights.
 
-        Lightning >= 2.3 parses the checkpoint's hyperparameters over the parsed config here, so options given
-        on the command line, such as ``bevlab test --config run/config.yaml --ckpt_path X
-        --model.init_args.eval_pose_noise_std 0.5`` or ``thresholds``, would be silently replaced by the values
-        the run was trained with. bevlab's model is always configured (subclass mode), from the run's saved
-        ``config.yaml`` when evaluating a run, so the checkpoint adds nothing but that override: skip it. A
-        config that does not match the checkpoint's architecture fails when the weights load.
+        Lightning >= 2.3 parses the checkpoint's hyperparameters over the parsed config here, so options
+        given on the command line, such as ``bevlab test --config run/config.yaml --ckpt_path X
+        --model.init_args.eval_pose_noise_std 0.5`` or ``thresholds``, would be silently replaced by the
+        values the run was trained with. bevlab's model is always configured (subclass mode), from the run's
+        saved ``config.yaml`` when evaluating a run, so the checkpoint adds nothing but that override: skip
+        it. A config that does not match the checkpoint's architecture fails when the weights load.
         """
 
     def _write_results(self) -> None:

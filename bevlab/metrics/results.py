@@ -39,7 +39,9 @@ def iou_results(metrics: Sequence[BEVIoU], stage: str, split: str) -> dict[str, 
     settings: dict[str, Any] = {}
     for m in metrics:
         if list(m.class_names) != names:
-            raise ValueError(f"iou_results: metrics over different classes: {names} and {list(m.class_names)}")
+            raise ValueError(
+                f"iou_results: metrics over different classes: {names} and {list(m.class_names)}"
+            )
         values = m.compute()
         settings[m.setting] = {
             "iou": {n: _number(values[f"iou/{n}"]) for n in names},

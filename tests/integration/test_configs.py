@@ -15,8 +15,9 @@ from bevlab.data.protocol import STATIC_CLASSES
 
 REPO = Path(__file__).resolve().parents[2]
 CONFIGS = REPO / "configs"
-GRIDS = CONFIGS / "ablations"  # its top-level files are ablation grids and sweeps/ holds sweep lists (not configs;
-# tests/unit/ablation/test_shipped_grids.py checks them)
+# the top-level files of configs/ablations are ablation grids and sweeps/ holds sweep lists: not configs
+# (tests/unit/ablation/test_shipped_grids.py checks them)
+GRIDS = CONFIGS / "ablations"
 ALL = sorted(
     p.relative_to(CONFIGS).as_posix()
     for p in CONFIGS.rglob("*.yaml")

@@ -29,7 +29,10 @@ def main(argv: list[str]) -> int:
     assert argv[:2] == ["-m", "bevlab"], argv
     command, args = argv[2], argv[3:]
     with open(os.environ["FAKE_CALLS"], "a") as f:
-        f.write(json.dumps({"command": command, "args": args, "threads": os.environ.get("OMP_NUM_THREADS")}) + "\n")
+        f.write(
+            json.dumps({"command": command, "args": args, "threads": os.environ.get("OMP_NUM_THREADS")})
+            + "\n"
+        )
     config: dict = {}
     options = {}
     i = 0
@@ -53,10 +56,19 @@ def main(argv: list[str]) -> int:
     noise = (config.get("model") or {}).get("init_args", {}).get("eval_pose_noise_std", 0.0)
     score = config.get("score", 0.5) + noise
     means = {"mean": score, "4-Mean": score, "7-Mean": score}
-    setting = {"iou": {"drivable_area": score, "carpark": None}, "means": means, "gt_cells": {"drivable_area": 9}}
-    results = {"format": "bevlab-iou-results/1", "stage": "test", "split": "test (fake)",
-               "classes": ["drivable_area", "carpark"], "samples": 7,
-               "settings": {"visible": setting, "fov": setting}}  # fmt: skip
+    setting = {
+        "iou": {"drivable_area": score, "carpark": None},
+        "means": means,
+        "gt_cells": {"drivable_area": 9},
+    }
+    results = {
+        "format": "bevlab-iou-results/1",
+        "stage": "test",
+        "split": "test (fake)",
+        "classes": ["drivable_area", "carpark"],
+        "samples": 7,
+        "settings": {"visible": setting, "fov": setting},
+    }
     Path(options["--results"]).write_text(json.dumps(results))
     return 0
 

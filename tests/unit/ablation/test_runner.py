@@ -27,7 +27,9 @@ def grid(tmp_path, monkeypatch):
     monkeypatch.setenv("FAKE_CALLS", str(tmp_path / "calls.jsonl"))
     monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
     # like a real saved config, the base states the evaluation option the sweep sets
-    (tmp_path / "base.yaml").write_text("trainer: {max_epochs: 1}\nmodel: {init_args: {eval_pose_noise_std: 0.0}}\nscore: 0.25\n")
+    (tmp_path / "base.yaml").write_text(
+        "trainer: {max_epochs: 1}\nmodel: {init_args: {eval_pose_noise_std: 0.0}}\nscore: 0.25\n"
+    )
     grid = {
         "title": "Fake ablation",
         "base": ["base.yaml"],
@@ -37,9 +39,16 @@ def grid(tmp_path, monkeypatch):
             {"name": "High", "overlays": [{"score": 0.5}]},
             {"name": "Broken", "overlays": [{"fail": True}]},
         ],
-        "sweeps": [{"name": "noise", "label": "std [m]", "rows": ["High"],
-                    "option": "model.init_args.eval_pose_noise_std", "values": [0.0, 0.1]}],
-    }  # fmt: skip
+        "sweeps": [
+            {
+                "name": "noise",
+                "label": "std [m]",
+                "rows": ["High"],
+                "option": "model.init_args.eval_pose_noise_std",
+                "values": [0.0, 0.1],
+            }
+        ],
+    }
     path = tmp_path / "grid.yaml"
     path.write_text(yaml.safe_dump(grid, sort_keys=False))
     return path
@@ -51,8 +60,14 @@ def _calls(tmp_path) -> list[dict]:
 
 
 def _run(grid, out, **kwargs) -> int:
-    return run_grid(grid, out, launcher=[sys.executable, str(FAKE)], test_launcher=[sys.executable, str(FAKE)],
-                    progress=False, **kwargs)  # fmt: skip
+    return run_grid(
+        grid,
+        out,
+        launcher=[sys.executable, str(FAKE)],
+        test_launcher=[sys.executable, str(FAKE)],
+        progress=False,
+        **kwargs,
+    )
 
 
 def test_a_grid_runs_records_failures_and_writes_the_report(grid, tmp_path):
@@ -61,23 +76,34 @@ def test_a_grid_runs_records_failures_and_writes_the_report(grid, tmp_path):
     calls = _calls(tmp_path)
     fits = [c for c in calls if c["command"] == "fit"]
     tests = [c for c in calls if c["command"] == "test"]
-    assert len(fits) == 6 and {c["threads"] for c in calls} == {str(max(1, len(os.sched_getaffinity(0)) // 2))}
+    assert len(fits) == 6 and {c["threads"] for c in calls} == {
+        str(max(1, len(os.sched_getaffinity(0)) // 2))
+    }
     # 4 main tests + noise=0.1 of both High runs (noise=0 equals the main test and is not run again)
     assert len(tests) == 6
     test = tests[0]["args"]
     assert test[test.index("--trainer.devices") + 1] == "1"
-    assert Path(test[test.index("--ckpt_path") + 1]).name == "best.ckpt"  # ModelCheckpoint's best, found in the folder
+    assert (
+        Path(test[test.index("--ckpt_path") + 1]).name == "best.ckpt"
+    )  # ModelCheckpoint's best, found in the folder
     rows = list(csv.DictReader(open(out / "results.csv")))
     assert [(r["row"], r["seed"], r["status"]) for r in rows] == [
-        ("Low", "0", "done"), ("High", "0", "done"), ("Broken", "0", "failed (fit)"),
-        ("Low", "1", "done"), ("High", "1", "done"), ("Broken", "1", "failed (fit)"),
-    ]  # fmt: skip
+        ("Low", "0", "done"),
+        ("High", "0", "done"),
+        ("Broken", "0", "failed (fit)"),
+        ("Low", "1", "done"),
+        ("High", "1", "done"),
+        ("Broken", "1", "failed (fit)"),
+    ]
     assert float(rows[1]["iou/drivable_area"]) == 0.5 and rows[1]["iou/carpark"] == ""
     assert "this run is broken on purpose" in rows[2]["error"] and "fit.log" in rows[2]["error"]
     sweeps = list(csv.DictReader(open(out / "sweeps.csv")))
     assert [(r["row"], float(r["x"]), float(r["7-Mean"])) for r in sweeps] == [
-        ("High", 0.0, 0.5), ("High", 0.1, 0.6), ("High", 0.0, 0.5), ("High", 0.1, 0.6),
-    ]  # fmt: skip
+        ("High", 0.0, 0.5),
+        ("High", 0.1, 0.6),
+        ("High", 0.0, 0.5),
+        ("High", 0.1, 0.6),
+    ]
     md = (out / "results.md").read_text()
     assert "# Fake ablation" in md and "| Low |" in md and "| **50.0 ± 0.0** |" in md  # best in bold
     assert "Broken (0 of 2 seeds)" in md and "this run is broken on purpose" in md
@@ -126,3 +152,20 @@ def test_best_checkpoint_falls_back_to_the_newest(tmp_path):
     assert best_checkpoint(tmp_path) == (tmp_path / "epoch1.ckpt").resolve()
     with pytest.raises(FileNotFoundError, match="no checkpoint"):
         best_checkpoint(tmp_path / "none")
+
+
+def test_error_summary_finds_the_exception_or_the_argument_error(tmp_path):
+    from bevlab.ablation.runner import error_summary
+
+    log = tmp_path / "fit.log"
+    log.write_text(
+        "Epoch 0\nTraceback (most recent call last):\n  File x\ntorch.OutOfMemoryError: CUDA out of memory\n"
+    )
+    assert error_summary(log, 1).startswith("torch.OutOfMemoryError: CUDA out of memory (exit code 1; see ")
+    log.write_text(
+        'usage: bevlab\nerror: Parser key "model":\n  Errors:\n    - Problem:\n        No module named x\n'
+        "  Given value: {}\n"
+    )
+    assert error_summary(log, 2).startswith('error: Parser key "model": ... No module named x (exit code 2')
+    log.write_text("all fine\nthen silence\n")
+    assert error_summary(log, -9) == f"exit code -9: all fine | then silence (see {log})"

@@ -32,7 +32,11 @@ def _metrics() -> list[BEVIoU]:
 
 def test_results_hold_the_metric_values_and_counts(tmp_path):
     results = iou_results(_metrics(), "test", "test (my split)")
-    assert results["classes"] == list(NAMES) and results["samples"] == 1 and results["split"] == "test (my split)"
+    assert (
+        results["classes"] == list(NAMES)
+        and results["samples"] == 1
+        and results["split"] == "test (my split)"
+    )
     visible, fov = results["settings"]["visible"], results["settings"]["fov"]
     assert visible["iou"] == {"drivable_area": pytest.approx(1 / 3), "carpark": None}
     assert fov["iou"]["drivable_area"] == pytest.approx(2 / 4)
