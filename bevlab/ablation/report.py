@@ -19,7 +19,7 @@ import yaml
 
 from bevlab.ablation.grid import Grid
 from bevlab.ablation.plan import MAIN_EVAL, Run, read_status
-from bevlab.metrics import read_results
+from bevlab.metrics import MEAN_GROUPS, read_results
 
 SHORT_NAMES = {
     "drivable_area": "drivable",
@@ -181,14 +181,13 @@ def _csv_value(v: Any) -> Any:
 
 # ------------------------------------------------------------------------------------------- tables
 def mean_columns(records: Sequence[dict]) -> list[str]:
-    """The paper's means for the class setting: 4-Mean and 7-Mean (static), the 14-class mean (static+object),
-    else the mean over the predicted classes."""
+    """The paper's means for the class setting: 4-Mean and 7-Mean (static), the dataset's class mean for
+    static+object (``14-Mean`` on nuScenes, ``Argoverse-8-Mean``), else the mean over the classes."""
     keys = {k for r in records for k in r}
     if "7-Mean" in keys:
         return ["4-Mean", "7-Mean"]
-    if "14-Mean" in keys:
-        return ["14-Mean"]
-    return ["mean"]
+    groups = [g for g in MEAN_GROUPS if g in keys and g != "4-Mean"]
+    return groups or ["mean"]
 
 
 def primary_metric(records: Sequence[dict]) -> str:
