@@ -1,10 +1,10 @@
-# CPU-sized training of the ablation grids (*_cpu.yaml), sized so that the 14 runs of static_cpu.yaml and their
-# tests fit in about 3 hours on 2 shared CPU cores: 3 epochs of 100 batches of 4 clips (300 steps, 1200 of the
-# 1520 training clips of 38 scenes), validation on the first 10 batches (40 clips) after each epoch to pick the
+# CPU-sized training of the ablation grids (*_cpu.yaml), sized so that the 14 runs of static_cpu.yaml, their
+# tests and sweeps fit in about 1.5-2 hours on 2 shared CPU cores: 2 epochs of 100 batches of 4 clips (200 steps,
+# 800 of the 1520 training clips of 38 scenes), validation on the first 10 batches (40 clips) after each epoch to pick the
 # best checkpoint; the grid then tests it on the whole validation split. lr 1e-3 (the paper: 1e-4 over 30 epochs
 # on a GPU), as in the quickstart.
 trainer:
-  max_epochs: 3
+  max_epochs: 2
   limit_train_batches: 100
   limit_val_batches: 10
   num_sanity_val_steps: 0
