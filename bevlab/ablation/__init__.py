@@ -1,0 +1,38 @@
+"""Ablation grids (``bevlab ablate``): train every row of a grid with several seeds as subprocesses, test each
+run with its saved config and best checkpoint, sweep evaluation-time options, and write the paper's tables.
+
+- :mod:`bevlab.ablation.grid` — the grid file (rows or axes, seeds, setup commands, sweeps, table columns);
+- :mod:`bevlab.ablation.plan` — runs, their folders and their exact ``bevlab fit`` / ``bevlab test`` commands;
+- :mod:`bevlab.ablation.runner` — K concurrent subprocesses (GPU / CPU-thread slots), resume, failures;
+- :mod:`bevlab.ablation.report` — results.csv, sweeps.csv, results.md, sweeps.png;
+- :mod:`bevlab.ablation.run` — :func:`run_grid`, what `bevlab ablate` calls.
+
+See docs/ablation.md.
+"""
+
+from bevlab.ablation.grid import Grid, GridError, Row, Sweep, SweepPoint, load_grid
+from bevlab.ablation.plan import MAIN_EVAL, Evaluation, Run, plan_runs
+from bevlab.ablation.report import components, write_report
+from bevlab.ablation.run import run_grid
+from bevlab.ablation.runner import GridRunError, Runner, Slot, best_checkpoint, make_slots
+
+__all__ = [
+    "MAIN_EVAL",
+    "Evaluation",
+    "Grid",
+    "GridError",
+    "GridRunError",
+    "Row",
+    "Run",
+    "Runner",
+    "Slot",
+    "Sweep",
+    "SweepPoint",
+    "best_checkpoint",
+    "components",
+    "load_grid",
+    "make_slots",
+    "plan_runs",
+    "run_grid",
+    "write_report",
+]
