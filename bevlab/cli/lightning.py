@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import logging
+import os
 import sys
 import traceback
 from collections.abc import Sequence
@@ -11,8 +13,11 @@ from typing import Any
 import lightning as L
 from lightning.pytorch.cli import LightningArgumentParser, LightningCLI
 
+from bevlab.cli.class_paths import find_unresolved, format_unresolved
 from bevlab.data.base import BEVDataModule
 from bevlab.errors import BEVLabError, ConfigError
+
+log = logging.getLogger("bevlab")
 
 DATA_LINKS: dict[str, str] = {
     "class_names": "model.init_args.class_names",
@@ -46,6 +51,33 @@ def _data_attribute(name: str):
     return get
 
 
+COMPONENT_ROOTS: dict[str, type] = {"model": L.LightningModule, "data": BEVDataModule}
+"""Top-level options whose ``class_path`` (and nested components) :mod:`bevlab.cli.class_paths` checks."""
+
+
+class BEVLabArgumentParser(LightningArgumentParser):
+    """LightningCLI's parser with one clear message (exit code 2) for a ``class_path`` that no installed
+    package provides, instead of jsonargparse's nested union error."""
+
+    invocation: tuple[list[str], str] | None = None
+    """The command line and working directory of the parse (jsonargparse changes directory into the config
+    files it reads)."""
+
+    def parse_args(self, args: Sequence[str] | None = None, *pos: Any, **kwargs: Any):
+        self.invocation = (list(sys.argv[1:] if args is None else args), os.getcwd())
+        return super().parse_args(args, *pos, **kwargs)
+
+    def error(self, message: str, ex: Exception | None = None):
+        if self.exit_on_error:
+            args, cwd = self.invocation or (sys.argv[1:], os.getcwd())
+            unresolved = [u for u in find_unresolved(args, COMPONENT_ROOTS, cwd) if u.value in message]
+            if unresolved:
+                self._logger.error(message)
+                sys.stderr.write(format_unresolved(unresolved, prog="bevlab"))
+                raise SystemExit(2)
+        super().error(message, ex)
+
+
 class BEVLabCLI(LightningCLI):
     """LightningCLI in subclass mode for models and data modules.
 
@@ -64,6 +96,53 @@ class BEVLabCLI(LightningCLI):
             parser.link_arguments(
                 "data", target, compute_fn=_data_attribute(attribute), apply_on="instantiate"
             )
+        # every subcommand has it, so that a run's saved config.yaml (from fit) also parses for test
+        parser.add_argument(
+            "--results",
+            type=str | None,
+            default=None,
+            help="validate/test: write the IoU results (per class and means, visible and FOV settings) to "
+            "this JSON file (layout: bevlab.metrics.results)",
+        )
+
+    def _parse_ckpt_path(self) -> None:
+        """The model is built from the given configs and options; ``--ckpt_path`` provides its weights.
+
+        Lightning >= 2.3 parses the checkpoint's hyperparameters over the parsed config here, so options
+        given on the command line, such as ``bevlab test --config run/config.yaml --ckpt_path X
+        --model.init_args.eval_pose_noise_std 0.5`` or ``thresholds``, would be silently replaced by the
+        values the run was trained with. bevlab's model is always configured (subclass mode), from the run's
+        saved ``config.yaml`` when evaluating a run, so the checkpoint adds nothing but that override: skip
+        it. A config that does not match the checkpoint's architecture fails when the weights load.
+        """
+
+    def _write_results(self) -> None:
+        path = self.config[self.subcommand].get("results")
+        if not path:
+            return
+        from bevlab.metrics import write_results
+
+        stage = "val" if self.subcommand == "validate" else "test"
+        results = getattr(self.model, "evaluation_results", {}).get(stage)
+        if results is None:
+            raise RuntimeError(
+                f"--results {path}: the model computed no {stage} IoU results (is it a BEVSegmentationTask, "
+                "and did the data module yield any batch?)"
+            )
+        if self.trainer.is_global_zero:
+            write_results(path, results)
+            log.info("IoU results written to %s", path)
+
+    def before_fit(self) -> None:
+        if self.config["fit"].get("results"):
+            raise ConfigError("--results applies to validate and test, not fit")
+        self._check_checkpoint()
+
+    def after_validate(self) -> None:
+        self._write_results()
+
+    def after_test(self) -> None:
+        self._write_results()
 
     def instantiate_classes(self) -> None:
         """Build the components; a :class:`~bevlab.errors.BEVLabError` raised by one of them (jsonargparse
@@ -84,9 +163,6 @@ class BEVLabCLI(LightningCLI):
         if not ckpt or not Path(str(ckpt)).is_file():
             return
         check_checkpoint_layout(Path(str(ckpt)), self.model)
-
-    def before_fit(self) -> None:
-        self._check_checkpoint()
 
     def before_validate(self) -> None:
         self._check_checkpoint()
@@ -169,6 +245,7 @@ def run_lightning_cli(args: Sequence[str] | None, run: bool = True) -> BEVLabCLI
             subclass_mode_model=True,
             subclass_mode_data=True,
             save_config_kwargs={"overwrite": True},
+            parser_class=BEVLabArgumentParser,
             parser_kwargs={"prog": "bevlab", "default_env": True, "env_prefix": "BEVLAB"},
             run=run,
         )

@@ -22,7 +22,7 @@ from bevlab.data.protocol import OCCLUSION
 from bevlab.errors import ConfigError, NonFiniteLossError
 from bevlab.geometry import BEVGrid
 from bevlab.losses import BEVSegmentationLoss, LossWeights, alpha_from_frequencies
-from bevlab.metrics import BEVIoU, class_thresholds, iou_table
+from bevlab.metrics import BEVIoU, class_thresholds, iou_results, iou_table
 from bevlab.models.aggregators import MaskedMax
 from bevlab.models.backbones import ResNetBackbone
 from bevlab.models.base import Backbone, BEVDecoder, ImageBranch, TemporalAggregator
@@ -150,6 +150,9 @@ class BEVSegmentationTask(L.LightningModule):
         self.val_images = val_images
         self._panels: list = []
         self._skipped: dict[str, int] = {}
+        self.evaluation_results: dict[str, dict] = {}
+        """The last computed IoU results per stage (``val``/``test``), in the layout of
+        :func:`bevlab.metrics.iou_results` (``bevlab validate/test --results FILE`` writes them)."""
 
     # ------------------------------------------------------------------------------------------------ steps
     def forward(self, batch: Mapping[str, torch.Tensor]) -> BEVNetOutput:
@@ -230,10 +233,13 @@ class BEVSegmentationTask(L.LightningModule):
         self._eval_step("test", batch, batch_idx)
 
     def predict_step(self, batch: Mapping[str, torch.Tensor], batch_idx: int) -> dict:
+        """``{"token", "scene", "logits" (b K gh gw; probabilities = logits.sigmoid()), "class_names"}``;
+        :class:`~bevlab.tasks.BEVPredictionWriter` writes them as files."""
         out = self.net(batch)
         return {
             "token": batch.get("token"),
-            "probabilities": out.bev.sigmoid(),
+            "scene": batch.get("scene"),
+            "logits": out.bev,
             "class_names": self.class_names,
         }
 
@@ -262,6 +268,7 @@ class BEVSegmentationTask(L.LightningModule):
                     name = f"{stage}/{key}{s}"
                 values[name] = value.float()
         self.log_dict(values, sync_dist=False)
+        self.evaluation_results[stage] = iou_results(metrics, stage, self._split_name(stage))
         trainer = self._trainer
         if trainer is not None and trainer.is_global_zero and not trainer.sanity_checking:
             Console().print(iou_table(metrics, split=self._split_name(stage)))

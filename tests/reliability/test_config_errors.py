@@ -30,7 +30,8 @@ def _parse_error(capsys, args: list[str]) -> str:
         ("--data.init_args.bogus_option", "1", ["Option 'bogus_option' is not accepted", 'key "data"']),
         ("--data.init_args.batch_size", "two", ['key "batch_size"', "Expected a <class 'int'>"]),
         ("--trainer.max_epochs", "many", ['key "trainer.max_epochs"']),
-        ("--model.init_args.aggregator", "MaskedMaxx", ['key "aggregator"', "MaskedMaxx"]),
+        # bevlab.cli.class_paths' message (tests/unit/cli/test_class_paths.py tests it in depth)
+        ("--model.init_args.aggregator", "MaskedMaxx", ["option model.init_args.aggregator", "MaskedMax"]),
     ],
 )
 def test_unknown_keys_wrong_types_and_unresolvable_classes_name_the_option(
@@ -45,8 +46,8 @@ def test_unknown_keys_wrong_types_and_unresolvable_classes_name_the_option(
     "option, value, message",
     [
         ("train_num_frames", "0", "data.init_args.train_num_frames: must be an integer >= 1, got 0"),
-        ("eval_ref_index", "2", "data.init_args.eval_ref_index: must be in [0, 1] for 2 frames"),
-        ("train_ref_index", "-1", "data.init_args.train_ref_index: must be in [0, 1] for 2 frames"),
+        ("eval_ref_index", "2", "data.init_args.eval_ref_index: must be in [0, 1] (or -2..-1 from the newest)"),
+        ("train_ref_index", "-3", "data.init_args.train_ref_index: must be in [0, 1] (or -2..-1"),
         ("classes", "[car, tree]", "data.init_args.classes: ['tree'] invalid"),
         ("train_gap", "[3, 1]", "data.init_args.train_gap: must be (min, max) integers"),
     ],

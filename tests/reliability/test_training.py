@@ -95,7 +95,7 @@ def test_same_seed_same_metrics_and_killed_run_resumes_to_the_same_state(data, t
     proc = subprocess.Popen([sys.executable, "-m", "bevlab", "fit", *args], cwd=REPO, env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)  # fmt: skip
     deadline = time.monotonic() + 120
-    while not (checkpoints / "epoch=0-step=2.ckpt").is_file():
+    while not (checkpoints / "last.ckpt").is_file():  # written after the epoch's own checkpoint
         assert proc.poll() is None, proc.stderr.read().decode()[-2000:]
         assert time.monotonic() < deadline, "the subprocess wrote no checkpoint"
         time.sleep(0.05)
