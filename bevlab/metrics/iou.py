@@ -51,7 +51,7 @@ def class_thresholds(
         unknown = sorted(set(thresholds) - set(names))
         if unknown:
             raise ConfigError(
-                f"classes {unknown} are not classes of the data module, which gives {list(names)}",
+                f"unknown classes {unknown}: the data module gives {list(names)}",
                 field="thresholds",
             )
         values = [float(thresholds.get(n, 0.5)) for n in names]
