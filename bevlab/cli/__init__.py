@@ -89,7 +89,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"bevlab: error: {err}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("bevlab: interrupted", file=sys.stderr)
+        print(
+            "bevlab: interrupted: every file written so far is complete; rerun the same command to resume",
+            file=sys.stderr,
+        )
         return 130
 
 
