@@ -20,6 +20,7 @@ from bevlab.data.clip_module import ClipDataModule, check_label_manifest, resolv
 from bevlab.data.labels.manifest import read_manifest
 from bevlab.data.labels.reader import LabelReader
 from bevlab.data.protocol import ARGOVERSE2_LAYOUT
+from bevlab.errors import ConfigError, DataError
 from bevlab.geometry import BEVGrid
 
 log = logging.getLogger("bevlab.data")
@@ -127,10 +128,10 @@ class Argoverse2DataModule(ClipDataModule):
         from bevlab.data.labels.argoverse2 import CAMERAS
 
         if camera not in CAMERAS:
-            raise ValueError(f"camera: unknown {camera!r}; Argoverse 2 cameras are {', '.join(CAMERAS)}")
+            raise ConfigError(f"camera: unknown {camera!r}; Argoverse 2 cameras are {', '.join(CAMERAS)}")
         for name, logs in (("train_logs", train_logs), ("val_logs", val_logs)):
             if logs is not None and not logs:
-                raise ValueError(f"{name}: give at least one log id (or leave it unset)")
+                raise ConfigError(f"{name}: give at least one log id (or leave it unset)")
         self.static_classes, self.object_classes, self.predict_occlusion = resolve_classes(
             classes, self.layout
         )
@@ -152,7 +153,7 @@ class Argoverse2DataModule(ClipDataModule):
             try:
                 from bevlab.data.synth import generate
             except ImportError as err:
-                raise ValueError(
+                raise DataError(
                     f"root {self.root} does not exist and the synthetic world generator is not "
                     f"available ({err})"
                 ) from err
@@ -178,20 +179,20 @@ class Argoverse2DataModule(ClipDataModule):
         """The log ids of a stage (the label folder's, or the chosen subset) and the folder's ``every``."""
         folder = self.labels_dir / stage
         if not folder.is_dir():
-            raise ValueError(f"labels {folder} do not exist: run '{self._command(stage)}'")
+            raise DataError(f"labels {folder} do not exist: run '{self._command(stage)}'")
         manifest = check_label_manifest(
             folder, "argoverse2", stage, self.grid, self.camera, self._command(stage), self.layout
         )
         if manifest.formats.get("pon", {}).get("classes") != list(self.layout.pon_classes):
-            raise ValueError(f"labels {folder} use other classes than {self.layout.pon_classes}")
+            raise DataError(f"labels {folder} use other classes than {self.layout.pon_classes}")
         chosen = self.logs[stage]
         if chosen is not None:
             missing = [log_id for log_id in chosen if log_id not in manifest.scenes]
             if missing:
-                raise ValueError(f"{stage}_logs: {', '.join(missing[:5])} not labelled in {folder}")
+                raise ConfigError(f"{stage}_logs: {', '.join(missing[:5])} not labelled in {folder}")
             return list(chosen), int(manifest.options.get("every", 1))
         if not manifest.scenes:
-            raise ValueError(f"labels {folder} hold no log: run '{self._command(stage)}'")
+            raise DataError(f"labels {folder} hold no log: run '{self._command(stage)}'")
         return list(manifest.scenes), int(manifest.options.get("every", 1))
 
     def _reader(self, stage: str) -> LabelReader:
@@ -223,18 +224,18 @@ class Argoverse2DataModule(ClipDataModule):
             logs, every = self._stage_logs(name)
             split_dir = self.root / name
             if not split_dir.is_dir():
-                raise ValueError(f"root {self.root} has no {name}/ folder (the labels {self.labels_dir} do)")
+                raise DataError(f"root {self.root} has no {name}/ folder (the labels {self.labels_dir} do)")
             index = index_logs(split_dir, logs, self.camera, every)
             reader = self._reader(name)
             missing = [r.token for recs in index.values() for r in recs if not reader.path(r.token).is_file()]
             if missing:
-                raise ValueError(
+                raise DataError(
                     f"labels {self.labels_dir / name} lack {len(missing)} of the frames used (e.g. "
                     f"{reader.path(missing[0])}): run '{self._command(name)}'"
                 )
             empty = [log_id for log_id, recs in index.items() if not recs]
             if empty:
-                raise ValueError(
+                raise DataError(
                     f"{name} logs without a labelled {self.camera} frame: {', '.join(empty[:5])}"
                 )
             datasets[name] = ClipDataset(index, sampler, reader, augment=augment, **common)

@@ -214,7 +214,7 @@ class ClipDataModule(BEVDataModule, metaclass=ABCMeta):
         cells)."""
         total = total_stats(read_stats(labels), scenes, camera)
         if total.samples == 0:
-            raise ValueError(
+            raise DataError(
                 f"labels {labels}/stats.json has no statistics of the training scenes for {camera}"
             )
         freqs = total.frequencies(self.layout)

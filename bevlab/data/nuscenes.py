@@ -185,7 +185,7 @@ class NuScenesDataModule(ClipDataModule):
             try:
                 from bevlab.data.synth import generate
             except ImportError as err:
-                raise ValueError(
+                raise DataError(
                     f"dataroot {self.dataroot} does not exist and the synthetic world generator "
                     f"is not available ({err})"
                 ) from err
@@ -259,12 +259,12 @@ class NuScenesDataModule(ClipDataModule):
                 )
                 missing = [n for n in names if n not in present]
                 if missing and option.endswith("_scenes"):
-                    raise ValueError(
+                    raise ConfigError(
                         f"{option}: {', '.join(missing[:5])} not in {self.dataroot}/{self.version}"
                     )
                 scenes[stage] = [n for n in names if n in present]
                 if not scenes[stage]:
-                    raise ValueError(
+                    raise ConfigError(
                         f"{option}: none of its {stage} scenes are in {self.dataroot}/{self.version}"
                     )
         return scenes
@@ -279,12 +279,12 @@ class NuScenesDataModule(ClipDataModule):
         reader = self._reader()
         nusc = load_nuscenes(self.dataroot, self.version)
         if self.camera not in {s["channel"] for s in nusc.sensor}:
-            raise ValueError(f"camera {self.camera!r} is not a sensor of {self.dataroot}/{self.version}")
+            raise ConfigError(f"camera {self.camera!r} is not a sensor of {self.dataroot}/{self.version}")
         scenes = self.split_scenes([s["name"] for s in nusc.scene])
         index = index_scenes(nusc, self.camera, sorted(set(scenes["train"]) | set(scenes["val"])))
         missing = [r.token for recs in index.values() for r in recs if not reader.path(r.token).is_file()]
         if missing:
-            raise ValueError(
+            raise DataError(
                 f"labels {self.labels_dir} lack {len(missing)} of the keyframes used (e.g. "
                 f"{reader.path(missing[0])}): run 'bevlab prepare nuscenes --dataroot {self.dataroot} "
                 f"--version {self.version} --out {self.labels_dir} --cameras {self.camera}'"

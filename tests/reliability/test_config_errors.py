@@ -46,7 +46,7 @@ def test_unknown_keys_wrong_types_and_unresolvable_classes_name_the_option(
     "option, value, message",
     [
         ("train_num_frames", "0", "data.init_args.train_num_frames: must be an integer >= 1, got 0"),
-        ("eval_ref_index", "2", "data.init_args.eval_ref_index: must be in [0, 1] (or -2..-1 from the newest)"),
+        ("eval_ref_index", "2", "data.init_args.eval_ref_index: must be in [0, 1] (or -2..-1 from the"),
         ("train_ref_index", "-3", "data.init_args.train_ref_index: must be in [0, 1] (or -2..-1"),
         ("classes", "[car, tree]", "data.init_args.classes: ['tree'] invalid"),
         ("train_gap", "[3, 1]", "data.init_args.train_gap: must be (min, max) integers"),

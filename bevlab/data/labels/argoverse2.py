@@ -37,8 +37,10 @@ from bevlab.data.labels.manifest import Manifest, SceneStats, file_formats
 from bevlab.data.labels.maps import MapPolygons, areal_parts
 from bevlab.data.labels.render import CameraKeyframe, CameraLabels, bev_patch_world, render_camera_labels
 from bevlab.data.protocol import ARGOVERSE2_LAYOUT, ARGOVERSE_MAP_LAYERS, argoverse2_class
+from bevlab.errors import DataError
 from bevlab.geometry import BEVGrid
 
+RESTORE = "restore the log's files from the Argoverse 2 archive"
 log = logging.getLogger("bevlab.prepare")
 
 SPLITS = ("train", "val", "test")
@@ -129,19 +131,39 @@ class Av2Log:
             "calibration/egovehicle_SE3_sensor.feather",
         ):
             if not (self.dir / name).is_file():
-                raise ValueError(f"log {log_id}: {self.dir / name} does not exist")
+                raise DataError(f"{name} of log {log_id} is missing", path=self.dir / name, hint=RESTORE)
         calib = read_feather(self.dir / "calibration" / "intrinsics.feather").set_index("sensor_name")
         if camera not in calib.index:
             raise ValueError(
                 f"--camera {camera}: not in {self.dir / 'calibration' / 'intrinsics.feather'} "
                 f"({', '.join(calib.index)})"
             )
-        pinhole = PinholeCamera.from_feather(self.dir, camera)
+        intrinsics_file = self.dir / "calibration" / "intrinsics.feather"
+        try:
+            pinhole = PinholeCamera.from_feather(self.dir, camera)
+        except (KeyError, ValueError, IndexError) as err:
+            raise DataError(
+                f"the calibration of {camera} is malformed ({type(err).__name__}: {err})",
+                path=self.dir / "calibration", hint=RESTORE,
+            ) from err  # fmt: skip
         self.intrinsics = np.asarray(pinhole.intrinsics.K, dtype=np.float64)
+        k = self.intrinsics
+        if not (np.isfinite(k).all() and k[0, 0] > 0 and k[1, 1] > 0):
+            raise DataError(
+                f"the intrinsics of {camera} are not a finite pinhole matrix: {k.tolist()}",
+                path=intrinsics_file, field=f"{camera}: fx_px, fy_px, cx_px, cy_px", hint=RESTORE,
+            )  # fmt: skip
         self.distortion = tuple(float(calib.loc[camera, k]) for k in ("k1", "k2", "k3"))
+        if not np.isfinite(self.distortion).all():
+            raise DataError(f"NaN or inf distortion {self.distortion}", path=intrinsics_file,
+                            field=f"{camera}: k1, k2, k3", hint=RESTORE)  # fmt: skip
         """Radial distortion of the images (av2 ships them unrectified; ``PinholeCamera`` ignores it)."""
         self.image_hw = (int(pinhole.height_px), int(pinhole.width_px))
         self.ego_from_cam = np.asarray(pinhole.ego_SE3_cam.transform_matrix, dtype=np.float64)
+        if not np.isfinite(self.ego_from_cam).all():
+            raise DataError(f"the pose of {camera} holds NaN or inf",
+                            path=self.dir / "calibration" / "egovehicle_SE3_sensor.feather", field=camera,
+                            hint=RESTORE)  # fmt: skip
         self._poses = read_city_SE3_ego(self.dir)
         self._ground_warned = False
 
@@ -149,12 +171,15 @@ class Av2Log:
     def city_from_ego(self, timestamp_ns: int) -> np.ndarray:
         """``(4, 4)`` ego pose at a sensor timestamp (exact, like av2's ``get_city_SE3_ego``)."""
         pose = self._poses.get(int(timestamp_ns))
+        path = self.dir / "city_SE3_egovehicle.feather"
         if pose is None:
-            raise ValueError(
-                f"log {self.log_id}: {self.dir / 'city_SE3_egovehicle.feather'} has no pose at timestamp "
-                f"{timestamp_ns}"
-            )
-        return np.asarray(pose.transform_matrix, dtype=np.float64)
+            raise DataError(f"no ego pose at timestamp {timestamp_ns}", path=path, field="timestamp_ns",
+                            hint=RESTORE)  # fmt: skip
+        matrix = np.asarray(pose.transform_matrix, dtype=np.float64)
+        if not np.isfinite(matrix).all():
+            raise DataError(f"the ego pose at timestamp {timestamp_ns} holds NaN or inf", path=path,
+                            field="tx_m, ty_m, tz_m, qw, qx, qy, qz", hint=RESTORE)  # fmt: skip
+        return matrix
 
     @cached_property
     def _ground(self):
@@ -240,7 +265,7 @@ class Av2Log:
 
         path = self.dir / "sensors" / "lidar" / f"{lidar_ts}.feather"
         if not path.is_file():
-            raise ValueError(f"log {self.log_id}: LiDAR sweep {path} does not exist")
+            raise DataError(f"LiDAR sweep of log {self.log_id} does not exist", path=path, hint=RESTORE)
         return Sweep.from_feather(path).xyz.astype(np.float64)
 
     def camera_frame(self, frame: Av2Frame) -> CameraKeyframe:

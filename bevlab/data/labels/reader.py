@@ -19,6 +19,7 @@ from bevlab.data.protocol import (
     LabelLayout,
     decode_bits,
 )
+from bevlab.errors import ConfigError, DataError
 from bevlab.geometry import BEVGrid
 
 
@@ -48,7 +49,7 @@ class LabelReader:
                 [OCCLUSION] if occlusion else []
             )
             if missing:
-                raise ValueError(
+                raise ConfigError(
                     f"classes {missing} are not in PON-generated label folders ({folder}); "
                     f"use classes=static_object or labels made by 'bevlab prepare nuscenes'"
                 )
@@ -56,7 +57,7 @@ class LabelReader:
             c for c in objects if c not in layout.object_classes
         ]
         if unknown:
-            raise ValueError(
+            raise ConfigError(
                 f"classes {unknown} are not {layout.dataset} classes (static: "
                 f"{', '.join(layout.static_classes)}; objects: {', '.join(layout.object_classes)})"
             )
@@ -107,7 +108,7 @@ def detect_label_format(folder: Path) -> str:
         return "bevlab"
     if folder.is_dir() and next(folder.glob("*.png"), None) is not None:
         return "pon"
-    raise ValueError(
+    raise DataError(
         f"labels {folder}: neither a bevlab label folder (no {MANIFEST}) nor a PON label folder "
         f"(no <token>.png files)"
     )
