@@ -64,9 +64,13 @@ def test_malformed_table_names_the_file(data):
 
 
 def test_missing_calibration_record_is_named(data):
+    token = json.loads(_table(data, "calibrated_sensor").read_text())[0]["token"]
     _edit_table(data, "calibrated_sensor", lambda rs: rs[1:])
     err = _error(lambda: data_module(data).setup())
-    assert "inconsistent" in err.what and err.path == str(data / VERSION)
+    assert err.path == str(_table(data, "calibrated_sensor"))
+    assert err.what == (
+        f"the tables are inconsistent: calibrated_sensor '{token}' is missing, but other records refer to it"
+    )
 
 
 def test_missing_ego_pose_of_a_frame_names_table_and_frame(data):

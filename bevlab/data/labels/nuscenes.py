@@ -73,7 +73,6 @@ def load_nuscenes(dataroot: str | Path, version: str):
     table that does not parse and a record that refers to a missing one are :class:`DataError` naming the
     file."""
     import json
-    import traceback
 
     from nuscenes import NuScenes
 
@@ -83,17 +82,27 @@ def load_nuscenes(dataroot: str | Path, version: str):
     try:
         return NuScenes(version=version, dataroot=str(dataroot), verbose=False)
     except FileNotFoundError as err:
-        raise DataError("a table file is missing", path=err.filename, field="version", hint=hint) from err
+        raise DataError("a table file is missing", path=err.filename, hint=hint) from err
     except (json.JSONDecodeError, UnicodeDecodeError) as err:
-        table = next((f.f_locals.get("table_name") for f, _ in traceback.walk_tb(err.__traceback__)
-                      if "table_name" in f.f_locals), None)  # fmt: skip
+        table = _innermost(err, "table_name")
         path = table_root / f"{table}.json" if table else table_root
         raise DataError(f"the table does not parse as JSON ({err})", path=path, hint=hint) from err
-    except (KeyError, TypeError, IndexError) as err:
-        raise DataError(
-            f"the tables are inconsistent: a record refers to {err} that is not there or is malformed",
-            path=table_root, hint=hint,
-        ) from err  # fmt: skip
+    except (KeyError, TypeError, IndexError) as err:  # a record refers to a missing one (devkit's index)
+        table = _innermost(err, "table_name")
+        path = table_root / f"{table}.json" if table else table_root
+        what = f"{table} {err} is missing, but other records refer to it" if table else f"malformed ({err!r})"
+        raise DataError(f"the tables are inconsistent: {what}", path=path, hint=hint) from err
+
+
+def _innermost(err: BaseException, name: str):
+    """The value of local ``name`` in the innermost frame of ``err``'s traceback that has one."""
+    import traceback
+
+    found = None
+    for frame, _ in traceback.walk_tb(err.__traceback__):
+        if name in frame.f_locals:
+            found = frame.f_locals[name]
+    return found
 
 
 def nuscenes_record(nusc, table: str, token: str, referrer: str) -> dict:
