@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import logging
 import os
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Literal
 
@@ -130,12 +131,16 @@ def load_image(
 
 
 class EpochShuffle(Sampler):
-    """Shuffled ``(index, seed)`` pairs that depend only on ``seed`` and the epoch (Lightning calls
-    ``set_epoch``): a run resumed from an end-of-epoch checkpoint sees the same clips, gaps and jitter as an
-    uninterrupted one, with any number of workers."""
+    """Shuffled ``(index, seed)`` pairs that depend only on ``seed`` and the epoch: a run resumed from an
+    end-of-epoch checkpoint sees the same clips, gaps and jitter as an uninterrupted one, with any number of
+    workers.
 
-    def __init__(self, size: int, seed: int) -> None:
-        self.size, self.seed, self.epoch = size, int(seed), 0
+    The epoch is ``epoch_of()`` when it gives one (a data module passes its trainer's ``current_epoch``, which
+    also holds when Lightning wraps this sampler for distributed training), else the last ``set_epoch``.
+    """
+
+    def __init__(self, size: int, seed: int, epoch_of: Callable[[], int | None] | None = None) -> None:
+        self.size, self.seed, self.epoch, self.epoch_of = size, int(seed), 0, epoch_of
 
     def set_epoch(self, epoch: int) -> None:
         self.epoch = int(epoch)
@@ -144,7 +149,8 @@ class EpochShuffle(Sampler):
         return self.size
 
     def __iter__(self):
-        base = (self.seed * 1_000_003 + self.epoch) % 2**62
+        epoch = self.epoch_of() if self.epoch_of is not None else None
+        base = (self.seed * 1_000_003 + (self.epoch if epoch is None else int(epoch))) % 2**62
         order = torch.randperm(self.size, generator=torch.Generator().manual_seed(base)).tolist()
         return iter([(i, (base * 1_000_033 + i) % 2**62) for i in order])
 

@@ -145,7 +145,7 @@ class ClipDataModule(BEVDataModule, metaclass=ABCMeta):
                 raise ConfigError(f"must be an integer >= 1, got {value!r}", field=name)
         if not isinstance(num_workers, int) or num_workers < 0:
             raise ConfigError(f"must be an integer >= 0, got {num_workers!r}", field="num_workers")
-        if len(tuple(jitter)) != 4 or min(jitter) < 0:
+        if len(tuple(jitter)) != 4 or not all(0 <= j < float("inf") for j in jitter):
             raise ConfigError(
                 f"must be 4 non-negative strengths (brightness, contrast, saturation, hue), got {jitter!r}",
                 field="jitter",
@@ -184,7 +184,7 @@ class ClipDataModule(BEVDataModule, metaclass=ABCMeta):
     def _loader(self, stage: str, shuffle: bool) -> DataLoader:
         dataset = self.dataset(stage)
         # shuffled by (torch's seed, epoch): resuming at an epoch continues with the same data
-        sampler = EpochShuffle(len(dataset), torch.initial_seed()) if shuffle else None
+        sampler = EpochShuffle(len(dataset), torch.initial_seed(), self._epoch) if shuffle else None
         return DataLoader(
             dataset,
             batch_size=self.batch_size,
@@ -193,6 +193,10 @@ class ClipDataModule(BEVDataModule, metaclass=ABCMeta):
             pin_memory=self.pin_memory,
             persistent_workers=self.num_workers > 0,
         )
+
+    def _epoch(self) -> int | None:
+        trainer = getattr(self, "trainer", None)
+        return None if trainer is None else int(trainer.current_epoch)
 
     def train_dataloader(self) -> DataLoader:
         return self._loader("train", shuffle=True)

@@ -50,6 +50,7 @@ def test_unknown_keys_wrong_types_and_unresolvable_classes_name_the_option(
         ("train_ref_index", "-3", "data.init_args.train_ref_index: must be in [0, 1] (or -2..-1"),
         ("classes", "[car, tree]", "data.init_args.classes: ['tree'] invalid"),
         ("train_gap", "[3, 1]", "data.init_args.train_gap: must be (min, max) integers"),
+        ("jitter", "[.nan, 0.1, 0.1, 0.1]", "data.init_args.jitter: must be 4 non-negative strengths"),
     ],
 )
 def test_bad_clip_and_class_options_stop_before_the_data_is_read(tmp_path, capsys, option, value, message):

@@ -119,3 +119,16 @@ def test_skipped_samples_are_summed_at_the_end_of_the_epoch(data, tmp_path, poli
     assert "skipping bad sample" in caplog.text and str(image.absolute()) in caplog.text
     assert "train epoch 0: " in caplog.text
     assert "bad sample(s) were skipped (on_bad_sample=skip)" in caplog.text
+
+
+def test_epoch_shuffle_depends_on_seed_and_epoch_only():
+    from bevlab.data.clip_dataset import EpochShuffle
+
+    a, b = EpochShuffle(20, seed=5), EpochShuffle(20, seed=5)
+    first = list(a)
+    a.set_epoch(1)
+    assert list(a) != first and sorted(i for i, _ in a) == list(range(20))
+    b.set_epoch(1)
+    assert list(b) == list(a)  # a fresh sampler at epoch 1 (a resumed run) draws the same
+    assert list(EpochShuffle(20, seed=5, epoch_of=lambda: 1)) == list(a)  # the trainer's epoch wins
+    assert list(EpochShuffle(20, seed=6)) != first
