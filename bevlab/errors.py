@@ -29,19 +29,28 @@ class BEVLabError(ValueError):
         self, what: str, *, path: str | Path | None = None, field: str | None = None, hint: str | None = None
     ) -> None:
         self.what, self.path, self.field, self.hint = what, None if path is None else str(path), field, hint
-        super().__init__(self.message)
+        super().__init__(self._text())
 
-    @property
-    def message(self) -> str:
+    def _text(self) -> str:  # not a ``message`` attribute: torch's DataLoader treats those specially
         where = ": ".join(str(p) for p in (self.path, self.field) if p)
         text = f"{where}: {self.what}" if where else self.what
         return f"{text}; {self.hint}" if self.hint else text
 
     def __str__(self) -> str:
-        return self.message
+        return self._text()
 
     def __reduce__(self):  # picklable across worker processes despite keyword-only arguments
         return _rebuild, (type(self), self.what, self.path, self.field, self.hint)
+
+
+def user_message(err: BEVLabError) -> str:
+    """The one-line text of ``err``; for an error re-raised by a DataLoader worker (whose text is the worker's
+    traceback), the original error's line."""
+    text = str(err)
+    if "Original Traceback" in text:
+        last = text.strip().splitlines()[-1]
+        text = last.split(": ", 1)[1] if last.startswith(f"{type(err).__module__}.") else last
+    return text
 
 
 def _rebuild(cls, what, path, field, hint):
@@ -98,5 +107,6 @@ __all__ = [
     "DataError",
     "NonFiniteLossError",
     "WriteError",
+    "user_message",
     "write_error",
 ]

@@ -81,12 +81,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(__version__)
         return 0
 
-    from bevlab.errors import BEVLabError
+    from bevlab.errors import BEVLabError, user_message
 
     try:
         return _dispatch(args, in_process=argv is not None)
     except BEVLabError as err:  # the user's data, options or disk: the message says where and what to do
-        print(f"bevlab: error: {err}", file=sys.stderr)
+        print(f"bevlab: error: {user_message(err)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(

@@ -132,3 +132,15 @@ def test_epoch_shuffle_depends_on_seed_and_epoch_only():
     assert list(b) == list(a)  # a fresh sampler at epoch 1 (a resumed run) draws the same
     assert list(EpochShuffle(20, seed=5, epoch_of=lambda: 1)) == list(a)  # the trainer's epoch wins
     assert list(EpochShuffle(20, seed=6)) != first
+
+
+def test_a_bad_sample_in_a_worker_process_is_one_line_naming_the_file(data, tmp_path, capsys):
+    images = sorted((data / "samples" / "CAM_FRONT").glob("scene-0001__*.jpg"))  # every training image
+    for image in images:
+        image.unlink()
+    code = main(["fit", *fit_config(tmp_path, data, {"max_steps": 1, "limit_val_batches": 0}, num_workers=1)])
+    err = capsys.readouterr().err
+    errors = [line for line in err.splitlines() if line.startswith("bevlab: error: ")]
+    assert code == 2 and "Traceback" not in err and len(errors) == 1
+    named = [i for i in images if errors[0].startswith(f"bevlab: error: {i.absolute()}: camera image does")]
+    assert len(named) == 1, err
