@@ -18,8 +18,8 @@ class BEVLabError(ValueError):
     Args:
         what: what is wrong (one sentence, no trailing full stop).
         path: the file or folder concerned.
-        field: the option, table field or record concerned (``--data.init_args.train_num_frames``,
-            ``ego_pose.translation``).
+        field: the option, table field or record concerned (``data.init_args.train_num_frames``,
+            ``--ckpt_path``, ``ego_pose '<token>': translation``).
         hint: what to do about it (e.g. the ``bevlab prepare`` command to run).
 
     ``str(error)`` is ``"<path>: <field>: <what>; <hint>"`` with the parts that are given.
