@@ -9,16 +9,27 @@ image.
 
 from __future__ import annotations
 
+import logging
+import os
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Literal
 
 import cv2
 import numpy as np
 import torch
-from torch.utils.data import Dataset
+from torch.utils.data import Dataset, Sampler
 
 from bevlab.data.clips import ClipSampler
 from bevlab.data.labels.reader import LabelReader
+from bevlab.errors import BadSampleError, ConfigError
 from bevlab.geometry import img_from_bev, invert_rigid, scale_intrinsics, warp_bev_to_image
+
+log = logging.getLogger("bevlab.data")
+BadSamplePolicy = Literal["fail", "skip"]
+MAX_CONSECUTIVE_SKIPS = 16
+"""With ``on_bad_sample="skip"``, this many bad samples in a row stop the run (the data is broken, not a
+sample)."""
 
 
 @dataclass(frozen=True)
@@ -69,6 +80,18 @@ def undistort(
     return cv2.undistort(image, np.asarray(intrinsics, dtype=np.float64), np.array([k1, k2, 0.0, 0.0, k3]))
 
 
+def _truncated_jpeg(path: str) -> bool:
+    """A JPEG file that does not end with the end-of-image marker (a copy or download cut short)."""
+    if not path.lower().endswith((".jpg", ".jpeg")):
+        return False
+    with open(path, "rb") as f:
+        f.seek(0, os.SEEK_END)
+        if f.tell() < 2:
+            return True
+        f.seek(-2, os.SEEK_END)
+        return f.read(2) != b"\xff\xd9"
+
+
 def load_image(
     path: str,
     stored_hw: tuple[int, int],
@@ -95,14 +118,41 @@ def load_image(
             flag = reduced
             break
     bgr = cv2.imread(path, flag)
-    if bgr is None:
-        raise ValueError(f"image {path} is missing or unreadable")
+    if bgr is None or _truncated_jpeg(path):  # OpenCV decodes a truncated JPEG to a grey-filled image
+        what = "does not exist" if not os.path.isfile(path) else "does not decode (truncated or corrupt)"
+        hint = "restore the file from the dataset's archive"
+        raise BadSampleError(f"camera image {what}", path=path, hint=hint)
     if distortion is not None:
         k = scale_intrinsics(torch.from_numpy(np.asarray(intrinsics, np.float64)), stored_hw, bgr.shape[:2])
         bgr = undistort(bgr, k.numpy(), distortion)
     if bgr.shape[:2] != tuple(size_hw):
         bgr = cv2.resize(bgr, (size_hw[1], size_hw[0]), interpolation=cv2.INTER_AREA)
     return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+
+
+class EpochShuffle(Sampler):
+    """Shuffled ``(index, seed)`` pairs that depend only on ``seed`` and the epoch: a run resumed from an
+    end-of-epoch checkpoint sees the same clips, gaps and jitter as an uninterrupted one, with any number of
+    workers.
+
+    The epoch is ``epoch_of()`` when it gives one (a data module passes its trainer's ``current_epoch``, which
+    also holds when Lightning wraps this sampler for distributed training), else the last ``set_epoch``.
+    """
+
+    def __init__(self, size: int, seed: int, epoch_of: Callable[[], int | None] | None = None) -> None:
+        self.size, self.seed, self.epoch, self.epoch_of = size, int(seed), 0, epoch_of
+
+    def set_epoch(self, epoch: int) -> None:
+        self.epoch = int(epoch)
+
+    def __len__(self) -> int:
+        return self.size
+
+    def __iter__(self):
+        epoch = self.epoch_of() if self.epoch_of is not None else None
+        base = (self.seed * 1_000_003 + (self.epoch if epoch is None else int(epoch))) % 2**62
+        order = torch.randperm(self.size, generator=torch.Generator().manual_seed(base)).tolist()
+        return iter([(i, (base * 1_000_033 + i) % 2**62) for i in order])
 
 
 class ClipDataset(Dataset):
@@ -120,8 +170,21 @@ class ClipDataset(Dataset):
         image_size: tuple[int, int],
         image_label_stride: int,
         augment: torch.nn.Module | None = None,
+        on_bad_sample: BadSamplePolicy = "fail",
     ):
+        if on_bad_sample not in ("fail", "skip"):
+            raise ConfigError(f"must be fail or skip, got {on_bad_sample!r}", field="on_bad_sample")
         self.scenes = scenes
+        self.on_bad_sample = on_bad_sample
+        for name, frames in scenes.items():
+            if len(frames) < sampler.num_frames:
+                log.warning(
+                    "scene %s has %d frames, fewer than %s_num_frames=%d: its clips repeat its end frames",
+                    name,
+                    len(frames),
+                    sampler.name,
+                    sampler.num_frames,
+                )
         self.names = list(scenes)
         self.items = [(s, p) for s, name in enumerate(self.names) for p in range(len(scenes[name]))]
         self.sampler, self.reader = sampler, reader
@@ -135,7 +198,39 @@ class ClipDataset(Dataset):
     def __len__(self) -> int:
         return len(self.items)
 
-    def __getitem__(self, index: int) -> dict:
+    def __getitem__(self, index: int | tuple[int, int]) -> dict:
+        """The clip of ``index``; ``(index, seed)`` (from :class:`EpochShuffle`) draws its random gaps and
+        jitter from ``seed`` alone, so that a run resumed at an epoch sees the same clips.
+
+        A sample that cannot be loaded (:class:`~bevlab.errors.BadSampleError`) raises
+        (``on_bad_sample="fail"``) or is replaced by the next good one with a warning; then the sample's
+        ``skipped`` entry counts the bad samples it replaces (the task sums them per epoch)."""
+        if isinstance(index, tuple):
+            index, seed = index
+            with torch.random.fork_rng(devices=[]):
+                torch.manual_seed(seed)
+                return self[index]
+        if self.on_bad_sample == "fail":
+            return self.load(index)
+        for skipped in range(MAX_CONSECUTIVE_SKIPS):
+            i = (index + skipped) % len(self.items)
+            try:
+                sample = self.load(i)
+            except BadSampleError as err:
+                s, ref = self.items[i]
+                log.warning("skipping bad sample %d (scene %s, frame %d): %s", i, self.names[s], ref, err)
+                continue
+            sample["skipped"] = torch.tensor(skipped, dtype=torch.int64)
+            return sample
+        raise BadSampleError(
+            f"{MAX_CONSECUTIVE_SKIPS} bad samples in a row from sample {index}: the data is broken",
+            field="on_bad_sample=skip",
+            hint="see the warnings above for the files",
+        )
+
+    def load(self, index: int) -> dict:
+        """The clip of ``index``; raises :class:`~bevlab.errors.BadSampleError` naming a file that cannot be
+        read."""
         s, ref = self.items[index]
         name = self.names[s]
         frames = self.scenes[name]
@@ -188,4 +283,4 @@ class ClipDataset(Dataset):
         return warped[:, :-1], hit & warped[:, -1:]
 
 
-__all__ = ["ClipDataset", "FrameRecord", "KeyframeRecord", "load_image", "undistort"]
+__all__ = ["ClipDataset", "EpochShuffle", "FrameRecord", "KeyframeRecord", "load_image", "undistort"]

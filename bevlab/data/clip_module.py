@@ -18,10 +18,19 @@ import torch
 from torch.utils.data import DataLoader
 
 from bevlab.data.base import BEVDataModule
-from bevlab.data.clip_dataset import ClipDataset
+from bevlab.data.clip_dataset import BadSamplePolicy, ClipDataset, EpochShuffle
 from bevlab.data.clips import ClipSampler
-from bevlab.data.labels.manifest import MANIFEST, Manifest, read_manifest, read_stats, total_stats
+from bevlab.data.labels.manifest import (
+    GENERATOR_VERSION,
+    MANIFEST,
+    Manifest,
+    file_formats,
+    read_manifest,
+    read_stats,
+    total_stats,
+)
 from bevlab.data.protocol import NUSCENES_LAYOUT, OCCLUSION, LabelLayout
+from bevlab.errors import ConfigError, DataError
 from bevlab.geometry import BEVGrid
 
 log = logging.getLogger("bevlab.data")
@@ -41,12 +50,16 @@ def resolve_classes(
             return layout.static_classes, (), True
         if classes == "static_object":
             return layout.pon_static_classes, layout.object_classes, False
-        raise ValueError(f"classes must be one of {CLASS_SETTINGS} or a list of class names, got {classes!r}")
+        raise ConfigError(
+            f"must be one of {CLASS_SETTINGS} or a list of class names, got {classes!r}", field="classes"
+        )
     names = list(classes)
     known = (*layout.static_classes, *layout.object_classes, OCCLUSION)
     unknown = [c for c in names if c not in known]
     if unknown or not names or len(set(names)) != len(names):
-        raise ValueError(f"classes: {unknown or names} invalid (each once, from {', '.join(known)})")
+        raise ConfigError(
+            f"{unknown or names} invalid (each once, from {', '.join(known)})", field="classes"
+        )
     return (
         tuple(c for c in names if c in layout.static_classes),
         tuple(c for c in names if c in layout.object_classes),
@@ -55,24 +68,41 @@ def resolve_classes(
 
 
 def check_label_manifest(
-    folder: Path, dataset: str, version: str, grid: BEVGrid, camera: str, command: str
+    folder: Path,
+    dataset: str,
+    version: str,
+    grid: BEVGrid,
+    camera: str,
+    command: str,
+    layout: LabelLayout = NUSCENES_LAYOUT,
 ) -> Manifest:
     """The manifest of a ``bevlab prepare`` folder, checked against what a data module reads from it; errors
     name the folder and end with the ``command`` that makes fitting labels."""
     manifest = read_manifest(folder)
+    path = folder / MANIFEST
+    todo = f"run '{command}'"
+    relabel = f"label the data again into a new folder: '{command}'"
     if manifest is None:
-        raise ValueError(f"labels {folder} has no {MANIFEST}: run '{command}'")
-    if manifest.dataset != dataset:
-        raise ValueError(f"labels {folder} were made for {manifest.dataset}, not {dataset}: run '{command}'")
-    if manifest.dataset_version != version:
-        raise ValueError(
-            f"labels {folder} were made for {manifest.dataset_version}, not version {version}: "
-            f"run '{command}'"
-        )
-    if manifest.grid != grid:
-        raise ValueError(f"labels {folder} use grid {manifest.grid}, not {grid}")
+        raise DataError("no label manifest: this is not a 'bevlab prepare' folder", path=path, hint=todo)
+    problems = [
+        ("dataset", manifest.dataset, dataset, todo),
+        ("dataset_version", manifest.dataset_version, version, todo),
+        ("generator_version", manifest.generator_version, GENERATOR_VERSION, relabel),
+        ("grid", manifest.grid, grid, relabel),
+        ("formats", manifest.formats, file_formats(layout), relabel),
+    ]
+    for name, found, wanted, hint in problems:
+        if found != wanted:
+            raise DataError(
+                f"the labels were made with {name} {found!r}; this bevlab needs {wanted!r}",
+                path=path,
+                field=name,
+                hint=hint,
+            )
     if camera not in manifest.cameras:
-        raise ValueError(f"labels {folder} hold cameras {manifest.cameras}, not {camera}: run '{command}'")
+        raise DataError(
+            f"the labels hold cameras {manifest.cameras}, not {camera}", path=path, field="cameras", hint=todo
+        )
     if not manifest.complete:
         log.warning(
             "labels %s: the last 'bevlab prepare' run did not finish; missing files are errors", folder
@@ -102,19 +132,23 @@ class ClipDataModule(BEVDataModule, metaclass=ABCMeta):
         pin_memory: bool,
         augment: bool,
         jitter: tuple[float, float, float, float],
+        on_bad_sample: BadSamplePolicy = "fail",
     ) -> None:
         super().__init__()
+        if on_bad_sample not in ("fail", "skip"):
+            raise ConfigError(f"must be fail or skip, got {on_bad_sample!r}", field="on_bad_sample")
+        self.on_bad_sample = on_bad_sample
         if len(tuple(image_size)) != 2 or min(image_size) < 8:
-            raise ValueError(f"image_size must be (H, W) with both >= 8, got {image_size!r}")
+            raise ConfigError(f"must be (H, W) with both >= 8, got {image_size!r}", field="image_size")
         for name, value in (("image_label_stride", image_label_stride), ("batch_size", batch_size)):
             if not isinstance(value, int) or value < 1:
-                raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+                raise ConfigError(f"must be an integer >= 1, got {value!r}", field=name)
         if not isinstance(num_workers, int) or num_workers < 0:
-            raise ValueError(f"num_workers must be an integer >= 0, got {num_workers!r}")
-        if len(tuple(jitter)) != 4 or min(jitter) < 0:
-            raise ValueError(
-                f"jitter must be 4 non-negative strengths (brightness, contrast, saturation, hue), "
-                f"got {jitter!r}"
+            raise ConfigError(f"must be an integer >= 0, got {num_workers!r}", field="num_workers")
+        if len(tuple(jitter)) != 4 or not all(0 <= j < float("inf") for j in jitter):
+            raise ConfigError(
+                f"must be 4 non-negative strengths (brightness, contrast, saturation, hue), got {jitter!r}",
+                field="jitter",
             )
         self.train_clips = ClipSampler(train_num_frames, train_ref_index, tuple(train_gap), name="train")
         self.eval_clips = ClipSampler(eval_num_frames, eval_ref_index, tuple(eval_gap), name="eval")
@@ -148,14 +182,21 @@ class ClipDataModule(BEVDataModule, metaclass=ABCMeta):
         return self._datasets[stage]
 
     def _loader(self, stage: str, shuffle: bool) -> DataLoader:
+        dataset = self.dataset(stage)
+        # shuffled by (torch's seed, epoch): resuming at an epoch continues with the same data
+        sampler = EpochShuffle(len(dataset), torch.initial_seed(), self._epoch) if shuffle else None
         return DataLoader(
-            self.dataset(stage),
+            dataset,
             batch_size=self.batch_size,
-            shuffle=shuffle,
+            sampler=sampler,
             num_workers=self.num_workers,
             pin_memory=self.pin_memory,
             persistent_workers=self.num_workers > 0,
         )
+
+    def _epoch(self) -> int | None:
+        trainer = getattr(self, "trainer", None)
+        return None if trainer is None else int(trainer.current_epoch)
 
     def train_dataloader(self) -> DataLoader:
         return self._loader("train", shuffle=True)
@@ -177,7 +218,7 @@ class ClipDataModule(BEVDataModule, metaclass=ABCMeta):
         cells)."""
         total = total_stats(read_stats(labels), scenes, camera)
         if total.samples == 0:
-            raise ValueError(
+            raise DataError(
                 f"labels {labels}/stats.json has no statistics of the training scenes for {camera}"
             )
         freqs = total.frequencies(self.layout)

@@ -14,6 +14,8 @@ from dataclasses import dataclass
 
 import torch
 
+from bevlab.errors import ConfigError
+
 
 def clip_positions(reference: int, length: int, ref_index: int, gaps: Sequence[int]) -> list[int]:
     """Keyframe positions of a clip in a scene of ``length`` keyframes.
@@ -50,18 +52,22 @@ class ClipSampler:
 
     def __post_init__(self) -> None:
         if not isinstance(self.num_frames, int) or self.num_frames < 1:
-            raise ValueError(f"{self.name}_num_frames must be an integer >= 1, got {self.num_frames!r}")
+            raise ConfigError(
+                f"must be an integer >= 1, got {self.num_frames!r}", field=f"{self.name}_num_frames"
+            )
         n = self.num_frames
         if not isinstance(self.ref_index, int) or not -n <= self.ref_index < n:
-            raise ValueError(
-                f"{self.name}_ref_index must be in [0, {n - 1}] (or -{n}..-1 from the newest) for {n} "
-                f"frames, got {self.ref_index!r}"
+            raise ConfigError(
+                f"must be in [0, {n - 1}] (or -{n}..-1 from the newest) for {n} frames (the reference is a "
+                f"frame of the clip), got {self.ref_index!r}",
+                field=f"{self.name}_ref_index",
             )
         object.__setattr__(self, "ref_index", self.ref_index % self.num_frames)
         gap = tuple(self.gap)
         if len(gap) != 2 or not all(isinstance(g, int) for g in gap) or not 0 <= gap[0] <= gap[1]:
-            raise ValueError(
-                f"{self.name}_gap must be (min, max) integers with 0 <= min <= max, got {self.gap!r}"
+            raise ConfigError(
+                f"must be (min, max) integers with 0 <= min <= max, got {self.gap!r}",
+                field=f"{self.name}_gap",
             )
         object.__setattr__(self, "gap", gap)
 

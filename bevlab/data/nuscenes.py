@@ -14,12 +14,11 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Literal
 
-import numpy as np
-
 from bevlab.data.clip_dataset import ClipDataset, FrameRecord, KeyframeRecord, load_image
 from bevlab.data.clip_module import ClipDataModule, check_label_manifest, resolve_classes
 from bevlab.data.labels.manifest import MANIFEST
 from bevlab.data.labels.reader import LabelReader, detect_label_format
+from bevlab.errors import ConfigError, DataError
 from bevlab.geometry import BEVGrid
 
 log = logging.getLogger("bevlab.data")
@@ -39,7 +38,12 @@ def default_labels(dataroot: str | Path, version: str) -> Path:
 # ----------------------------------------------------------------------------------------------- the index
 def index_scenes(nusc, camera: str, scenes: Sequence[str]) -> dict[str, list[FrameRecord]]:
     """The camera keyframes of each scene, in time order."""
-    from bevlab.data.labels.nuscenes import scene_samples, world_from_sensor
+    from bevlab.data.labels.nuscenes import (
+        checked_intrinsics,
+        nuscenes_record,
+        scene_samples,
+        world_from_sensor,
+    )
 
     by_name = {s["name"]: s for s in nusc.scene}
     out: dict[str, list[FrameRecord]] = {}
@@ -47,15 +51,20 @@ def index_scenes(nusc, camera: str, scenes: Sequence[str]) -> dict[str, list[Fra
         records = []
         for sample in scene_samples(nusc, by_name[name]):
             if camera not in sample["data"]:
-                raise ValueError(f"camera {camera!r} missing in sample {sample['token']} of {name}")
-            sd = nusc.get("sample_data", sample["data"][camera])
-            calib = nusc.get("calibrated_sensor", sd["calibrated_sensor_token"])
+                raise DataError(
+                    f"sample {sample['token']} of {name} has no {camera} image", field="camera",
+                    path=Path(nusc.dataroot) / nusc.version / "sample_data.json",
+                )  # fmt: skip
+            sd = nuscenes_record(nusc, "sample_data", sample["data"][camera], f"sample {sample['token']}")
+            calib = nuscenes_record(
+                nusc, "calibrated_sensor", sd["calibrated_sensor_token"], f"sample_data {sd['token']}"
+            )
             records.append(
                 FrameRecord(
                     token=sd["token"],
                     image=str((Path(nusc.dataroot) / sd["filename"]).absolute()),
                     image_hw=(int(sd["height"]), int(sd["width"])),
-                    intrinsics=np.asarray(calib["camera_intrinsic"], dtype=np.float64),
+                    intrinsics=checked_intrinsics(calib, nusc),
                     world_from_cam=world_from_sensor(nusc, sd),
                 )
             )
@@ -99,6 +108,9 @@ class NuScenesDataModule(ClipDataModule):
         augment: photometric jitter of training clips, identical for all frames of a clip (kornia).
         jitter: (brightness, contrast, saturation, hue) strengths of that jitter.
         label_format: ``auto`` (detect), ``bevlab`` or ``pon``.
+        on_bad_sample: a sample whose image or label file is missing or does not decode: ``fail`` stops the
+            run with the file's name; ``skip`` replaces it by the next good sample with a warning and the
+            task prints the epoch's count at its end (docs/data.md).
     """
 
     def __init__(
@@ -124,6 +136,7 @@ class NuScenesDataModule(ClipDataModule):
         pin_memory: bool = False,
         augment: bool = True,
         jitter: tuple[float, float, float, float] = (0.3, 0.3, 0.3, 0.05),
+        on_bad_sample: Literal["fail", "skip"] = "fail",
         label_format: LabelFormat = "auto",
     ) -> None:
         super().__init__(
@@ -140,15 +153,16 @@ class NuScenesDataModule(ClipDataModule):
             pin_memory=pin_memory,
             augment=augment,
             jitter=jitter,
+            on_bad_sample=on_bad_sample,
         )
         self.save_hyperparameters()
         if split not in ("auto", "pon", "official", "synthetic"):
-            raise ValueError(f"split must be auto, pon, official or synthetic, got {split!r}")
+            raise ConfigError(f"must be auto, pon, official or synthetic, got {split!r}", field="split")
         if label_format not in ("auto", "bevlab", "pon"):
-            raise ValueError(f"label_format must be auto, bevlab or pon, got {label_format!r}")
+            raise ConfigError(f"must be auto, bevlab or pon, got {label_format!r}", field="label_format")
         for name, scenes in (("train_scenes", train_scenes), ("val_scenes", val_scenes)):
             if scenes is not None and not scenes:
-                raise ValueError(f"{name}: give at least one scene name (or leave it unset)")
+                raise ConfigError("give at least one scene name (or leave it unset)", field=name)
         self.static_classes, self.object_classes, self.predict_occlusion = resolve_classes(classes)
         if label_format == "pon":
             LabelReader(
@@ -171,7 +185,7 @@ class NuScenesDataModule(ClipDataModule):
             try:
                 from bevlab.data.synth import generate
             except ImportError as err:
-                raise ValueError(
+                raise DataError(
                     f"dataroot {self.dataroot} does not exist and the synthetic world generator "
                     f"is not available ({err})"
                 ) from err
@@ -184,11 +198,16 @@ class NuScenesDataModule(ClipDataModule):
             prepare_nuscenes(self.dataroot, self.version, self.labels_dir, cameras=[self.camera])
 
     def _label_format(self) -> str:
+        from bevlab.data.labels.nuscenes import check_dataroot
+
+        check_dataroot(self.dataroot, self.version)
         if not self.labels_dir.is_dir():
-            raise ValueError(
-                f"labels {self.labels_dir} do not exist: run 'bevlab prepare nuscenes "
-                f"--dataroot {self.dataroot} --version {self.version} --out {self.labels_dir} "
-                f"--cameras {self.camera}'"
+            raise DataError(
+                "the label folder does not exist",
+                path=self.labels_dir,
+                field="labels",
+                hint=f"run 'bevlab prepare nuscenes --dataroot {self.dataroot} --version {self.version} "
+                f"--out {self.labels_dir} --cameras {self.camera}'",
             )
         fmt = detect_label_format(self.labels_dir) if self.label_format == "auto" else self.label_format
         if fmt == "bevlab":
@@ -240,12 +259,12 @@ class NuScenesDataModule(ClipDataModule):
                 )
                 missing = [n for n in names if n not in present]
                 if missing and option.endswith("_scenes"):
-                    raise ValueError(
+                    raise ConfigError(
                         f"{option}: {', '.join(missing[:5])} not in {self.dataroot}/{self.version}"
                     )
                 scenes[stage] = [n for n in names if n in present]
                 if not scenes[stage]:
-                    raise ValueError(
+                    raise ConfigError(
                         f"{option}: none of its {stage} scenes are in {self.dataroot}/{self.version}"
                     )
         return scenes
@@ -260,17 +279,22 @@ class NuScenesDataModule(ClipDataModule):
         reader = self._reader()
         nusc = load_nuscenes(self.dataroot, self.version)
         if self.camera not in {s["channel"] for s in nusc.sensor}:
-            raise ValueError(f"camera {self.camera!r} is not a sensor of {self.dataroot}/{self.version}")
+            raise ConfigError(f"camera {self.camera!r} is not a sensor of {self.dataroot}/{self.version}")
         scenes = self.split_scenes([s["name"] for s in nusc.scene])
         index = index_scenes(nusc, self.camera, sorted(set(scenes["train"]) | set(scenes["val"])))
         missing = [r.token for recs in index.values() for r in recs if not reader.path(r.token).is_file()]
         if missing:
-            raise ValueError(
+            raise DataError(
                 f"labels {self.labels_dir} lack {len(missing)} of the keyframes used (e.g. "
                 f"{reader.path(missing[0])}): run 'bevlab prepare nuscenes --dataroot {self.dataroot} "
                 f"--version {self.version} --out {self.labels_dir} --cameras {self.camera}'"
             )
-        common = dict(reader=reader, image_size=self.image_size, image_label_stride=self.image_label_stride)
+        common = dict(
+            reader=reader,
+            image_size=self.image_size,
+            image_label_stride=self.image_label_stride,
+            on_bad_sample=self.on_bad_sample,
+        )
         self._datasets = {
             "train": ClipDataset(
                 {n: index[n] for n in scenes["train"]},
