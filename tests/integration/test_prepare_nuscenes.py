@@ -48,10 +48,11 @@ def build(root: Path, scenes: int = 3, frames: int = 4) -> Path:
 
 
 def snapshot(folder: Path) -> dict[str, bytes]:
+    """The label files of a folder; a write that a kill interrupted is a hidden ``.NAME.tmp`` file, not a label."""
     return {
         str(p.relative_to(folder)): p.read_bytes()
         for p in sorted(folder.rglob("*"))
-        if p.is_file() and p.parent.name in ("pon", "bevlab")
+        if p.is_file() and p.parent.name in ("pon", "bevlab") and not p.name.startswith(".")
     }
 
 
@@ -79,6 +80,7 @@ def test_parallel_run_manifest_resume_and_repair(data, tmp_path, capsys):
         signal.alarm(0)
     files = snapshot(out)
     assert len(files) == 2 * 3 * 4
+    assert not list(out.rglob(".*.tmp"))  # a finished run leaves no temp file
     manifest = read_manifest(out)
     assert manifest.complete and manifest.dataset_version == "v1.0-mini" and manifest.cameras == ["CAM_FRONT"]
     assert manifest.counts == {"scenes": 3, "camera_keyframes": 12, "pon_files": 12, "bevlab_files": 12}
