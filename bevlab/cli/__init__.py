@@ -112,5 +112,7 @@ def _dispatch(args: list[str], in_process: bool) -> int:
         run_lightning_cli(args if in_process else None)
         return 0
     known = ", ".join([*LIGHTNING_COMMANDS, *COMMANDS])
-    print(f"bevlab: unknown command {command!r}; commands are: {known}. See 'bevlab --help'.", file=sys.stderr)
+    print(
+        f"bevlab: unknown command {command!r}; commands are: {known}. See 'bevlab --help'.", file=sys.stderr
+    )
     return 2

@@ -38,7 +38,11 @@ def main(argv: list[str]) -> int:
         t.add_column("class_path")
         t.add_column("package")
         for info in infos:
-            name = f"{info.name} [yellow](ambiguous: use the class_path)[/yellow]" if info.ambiguous else info.name
+            name = (
+                f"{info.name} [yellow](ambiguous: use the class_path)[/yellow]"
+                if info.ambiguous
+                else info.name
+            )
             t.add_row(name, info.class_path, info.origin)
         if not infos:
             t.add_row("[dim](none)[/dim]", "", "")
@@ -50,5 +54,7 @@ def main(argv: list[str]) -> int:
             state = f"[red]failed: {p.error}[/red]" if p.error else "[green]loaded[/green]"
             console.print(f"plugin {p.name} ({p.distribution}, {p.module}): {state}")
     else:
-        console.print(f"[dim]No third-party plugins installed (entry-point group '{ENTRY_POINT_GROUP}').[/dim]")
+        console.print(
+            f"[dim]No third-party plugins installed (entry-point group '{ENTRY_POINT_GROUP}').[/dim]"
+        )
     return 0

@@ -81,15 +81,21 @@ class BEVGrid:
         return self.x_min, self.z_min, self.x_max, self.z_max
 
     # ------------------------------------------------------------------------------------------ coordinates
-    def x_coords(self, dtype: torch.dtype = torch.float64, device: torch.device | str | None = None) -> torch.Tensor:
+    def x_coords(
+        self, dtype: torch.dtype = torch.float64, device: torch.device | str | None = None
+    ) -> torch.Tensor:
         """x of every column, ``(w,)`` metres."""
         return self.x_min + self.resolution * torch.arange(self.width, dtype=dtype, device=device)
 
-    def z_coords(self, dtype: torch.dtype = torch.float64, device: torch.device | str | None = None) -> torch.Tensor:
+    def z_coords(
+        self, dtype: torch.dtype = torch.float64, device: torch.device | str | None = None
+    ) -> torch.Tensor:
         """z (depth) of every row, ``(h,)`` metres."""
         return self.z_min + self.resolution * torch.arange(self.height, dtype=dtype, device=device)
 
-    def cell_points(self, dtype: torch.dtype = torch.float64, device: torch.device | str | None = None) -> torch.Tensor:
+    def cell_points(
+        self, dtype: torch.dtype = torch.float64, device: torch.device | str | None = None
+    ) -> torch.Tensor:
         """Homogeneous BEV points ``(x, z, 1)`` of every cell, ``(h, w, 3)``."""
         z, x = torch.meshgrid(self.z_coords(dtype, device), self.x_coords(dtype, device), indexing="ij")
         return torch.stack([x, z, torch.ones_like(x)], dim=-1)
@@ -97,7 +103,9 @@ class BEVGrid:
     def bev_from_cell(self) -> torch.Tensor:
         """3x3 affine map from cell indices ``(col, row, 1)`` to BEV metres ``(x, z, 1)`` (float64)."""
         r = self.resolution
-        return torch.tensor([[r, 0.0, self.x_min], [0.0, r, self.z_min], [0.0, 0.0, 1.0]], dtype=torch.float64)
+        return torch.tensor(
+            [[r, 0.0, self.x_min], [0.0, r, self.z_min], [0.0, 0.0, 1.0]], dtype=torch.float64
+        )
 
     def cell_from_bev(self) -> torch.Tensor:
         """3x3 affine map from BEV metres ``(x, z, 1)`` to fractional cell indices ``(col, row, 1)``."""

@@ -26,7 +26,8 @@ MIN_DEPTH = 0.1
 
 
 def ground_from_bev(world_from_cam_ref: torch.Tensor) -> torch.Tensor:
-    """``(..., 4, 3)``: BEV ``(x, z, 1)`` of the reference camera -> homogeneous world ground ``(X, Y, 0, 1)``."""
+    """``(..., 4, 3)``: BEV ``(x, z, 1)`` of the reference camera -> homogeneous world ground
+    ``(X, Y, 0, 1)``."""
     t = world_from_cam_ref.to(torch.float64)
     out = torch.zeros(*t.shape[:-2], 4, 3, dtype=torch.float64, device=t.device)
     out[..., :2, 0] = t[..., :2, 0]
@@ -144,7 +145,12 @@ def perturb_img_from_bev(
     h = img_from_bev_.to(torch.float64)
     batch = h.shape[:-2]
     corners = torch.tensor(
-        [[grid.x_min, grid.z_min], [grid.x_max, grid.z_min], [grid.x_max, grid.z_max], [grid.x_min, grid.z_max]],
+        [
+            [grid.x_min, grid.z_min],
+            [grid.x_max, grid.z_min],
+            [grid.x_max, grid.z_max],
+            [grid.x_min, grid.z_max],
+        ],
         dtype=torch.float64,
         device=h.device,
     )

@@ -47,7 +47,9 @@ def rigid(rotation: ArrayLike, translation: ArrayLike) -> torch.Tensor:
     """4x4 transforms ``(..., 4, 4)`` from rotations ``(..., 3, 3)`` and translations ``(..., 3)``."""
     r, t = _as_f64(rotation), _as_f64(translation)
     if r.shape[-2:] != (3, 3) or t.shape[-1] != 3:
-        raise ValueError(f"rigid: expected (..., 3, 3) and (..., 3), got {tuple(r.shape)} and {tuple(t.shape)}")
+        raise ValueError(
+            f"rigid: expected (..., 3, 3) and (..., 3), got {tuple(r.shape)} and {tuple(t.shape)}"
+        )
     # numpy's broadcast_shapes: torch's imports sympy on first use (about a second per process)
     batch = np.broadcast_shapes(tuple(r.shape[:-2]), tuple(t.shape[:-1]))
     out = torch.zeros(*batch, 4, 4, dtype=torch.float64)

@@ -171,7 +171,9 @@ def warp_bev_to_bev(
     return out, mask[:, None]
 
 
-def resample_bev(x: torch.Tensor, src_grid: BEVGrid, dst_grid: BEVGrid, mode: str = "bilinear") -> torch.Tensor:
+def resample_bev(
+    x: torch.Tensor, src_grid: BEVGrid, dst_grid: BEVGrid, mode: str = "bilinear"
+) -> torch.Tensor:
     """Sample ``x`` (``n c sh sw`` on ``src_grid``) at the cells of ``dst_grid`` (same frame, any stride).
 
     Crops and upsamples in one exact step, e.g. the BEV decoder's stride-4 extended grid -> the target grid

@@ -48,7 +48,8 @@ def build(root: Path, scenes: int = 3, frames: int = 4) -> Path:
 
 
 def snapshot(folder: Path) -> dict[str, bytes]:
-    """The label files of a folder; a write that a kill interrupted is a hidden ``.NAME.tmp`` file, not a label."""
+    """The label files of a folder; a write that a kill interrupted is a hidden ``.NAME.tmp`` file,
+    not a label."""
     return {
         str(p.relative_to(folder)): p.read_bytes()
         for p in sorted(folder.rglob("*"))

@@ -1,4 +1,5 @@
-"""docs/extending.md: the code blocks marked ``<!-- run -->`` run as written (components pass their checkers)."""
+"""docs/extending.md: the code blocks marked ``<!-- run -->`` run as written (components pass their
+checkers)."""
 
 from __future__ import annotations
 

@@ -23,13 +23,21 @@ def test_unknown_command_is_a_clear_error(capsys):
 
 
 def test_python_dash_m_and_plugins_json():
-    out = subprocess.run([sys.executable, "-m", "bevlab", "--help"], capture_output=True, text=True, check=True)
+    out = subprocess.run(
+        [sys.executable, "-m", "bevlab", "--help"], capture_output=True, text=True, check=True
+    )
     assert "bevlab commands:" in out.stdout
     out = subprocess.run(
         [sys.executable, "-m", "bevlab", "plugins", "--json"], capture_output=True, text=True, check=True
     )
     listing = json.loads(out.stdout)
-    assert set(listing["components"]) >= {"backbones", "image branches", "aggregators", "BEV decoders", "data modules"}
+    assert set(listing["components"]) >= {
+        "backbones",
+        "image branches",
+        "aggregators",
+        "BEV decoders",
+        "data modules",
+    }
 
 
 def test_fit_help_is_lightning(capsys):

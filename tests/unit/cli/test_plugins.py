@@ -37,10 +37,13 @@ def fake_dist(tmp_path, monkeypatch):
                 return (x * mask).sum(1) * self.scale
     """
     (tmp_path / "fake_good_aggregators.py").write_text(
-        textwrap.dedent(agg.format(name="FakeUniqueAggregator")) + textwrap.dedent(agg.format(name="FakeTwinAggregator"))
+        textwrap.dedent(agg.format(name="FakeUniqueAggregator"))
+        + textwrap.dedent(agg.format(name="FakeTwinAggregator"))
     )
     (tmp_path / "fake_twin_aggregators.py").write_text(textwrap.dedent(agg.format(name="FakeTwinAggregator")))
-    (tmp_path / "fake_broken_plugin.py").write_text("raise RuntimeError('boom: missing optional dependency')\n")
+    (tmp_path / "fake_broken_plugin.py").write_text(
+        "raise RuntimeError('boom: missing optional dependency')\n"
+    )
     monkeypatch.syspath_prepend(str(tmp_path))
     monkeypatch.delenv(plugins.DISABLE_ENV, raising=False)
     yield tmp_path
@@ -78,7 +81,9 @@ def test_short_names_resolve_in_configs(fake_dist):
     plugins.load_plugins(reload=True)
     parser = ArgumentParser(exit_on_error=False)
     parser.add_argument("--aggregator", type=TemporalAggregator)
-    cfg = parser.parse_args(['--aggregator={"class_path": "FakeUniqueAggregator", "init_args": {"scale": 2.0}}'])
+    cfg = parser.parse_args(
+        ['--aggregator={"class_path": "FakeUniqueAggregator", "init_args": {"scale": 2.0}}']
+    )
     agg = parser.instantiate(cfg).aggregator
     assert type(agg).__module__ == "fake_good_aggregators" and agg.scale == 2.0
     with pytest.raises(Exception, match="Multiple subclasses with name FakeTwinAggregator"):

@@ -46,7 +46,9 @@ def make_camera(
     return world_from_ego @ ego_from_cam
 
 
-def make_intrinsics(fx: float = 1266.4, fy: float | None = None, cx: float = 816.3, cy: float = 491.5) -> np.ndarray:
+def make_intrinsics(
+    fx: float = 1266.4, fy: float | None = None, cx: float = 816.3, cy: float = 491.5
+) -> np.ndarray:
     return np.array([[fx, 0.0, cx], [0.0, fx if fy is None else fy, cy], [0.0, 0.0, 1.0]])
 
 
@@ -58,7 +60,9 @@ def bev_to_world_ground(world_from_cam_ref: np.ndarray, x: np.ndarray, z: np.nda
     return np.stack([X, Y, np.zeros_like(X)], axis=-1)
 
 
-def project(k: np.ndarray, world_from_cam: np.ndarray, points_world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def project(
+    k: np.ndarray, world_from_cam: np.ndarray, points_world: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Pinhole projection by hand: returns (uv (..., 2), depth (...))."""
     cam_from_world = np.linalg.inv(world_from_cam)
     pc = points_world @ cam_from_world[:3, :3].T + cam_from_world[:3, 3]

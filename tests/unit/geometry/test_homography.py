@@ -164,7 +164,9 @@ def test_property_resized_image_gives_the_same_ground_points(scale_h, scale_w, u
 def test_scale_intrinsics_matches_opencv_resize_of_a_dot():
     cv2 = pytest.importorskip("cv2")
     vv, uu = np.mgrid[:90, :160]
-    img = np.exp(-((uu - 101.0) ** 2 + (vv - 41.0) ** 2) / (2 * 5.0**2)).astype(np.float32)  # blob at (101, 41)
+    img = np.exp(
+        -((uu - 101.0) ** 2 + (vv - 41.0) ** 2) / (2 * 5.0**2)
+    ).astype(np.float32)  # blob at (101, 41)
     small = cv2.resize(img, (64, 36), interpolation=cv2.INTER_AREA)
     vv, uu = np.mgrid[:36, :64]
     centre = np.array([(uu * small).sum(), (vv * small).sum()]) / small.sum()
@@ -192,7 +194,9 @@ def test_pose_noise_moves_the_warp_by_about_its_std():
     assert perturb_img_from_bev(h, GRID, 0.0) is h
     gen = torch.Generator().manual_seed(0)
     hs = perturb_img_from_bev(h.expand(200, 3, 3), GRID, 0.5, generator=gen)
-    corners = torch.tensor([[GRID.x_min, GRID.z_min, 1.0], [GRID.x_max, GRID.z_max, 1.0]], dtype=torch.float64)
+    corners = torch.tensor(
+        [[GRID.x_min, GRID.z_min, 1.0], [GRID.x_max, GRID.z_max, 1.0]], dtype=torch.float64
+    )
     q = torch.einsum("nij,kj->nki", hs, corners)
     # where the noisy warp sends the true corners, pulled back through the true warp, is the noisy point
     back = torch.einsum("ij,nkj->nki", torch.linalg.inv(h), q)

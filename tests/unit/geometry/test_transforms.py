@@ -4,7 +4,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from pyquaternion import Quaternion
 
-from bevlab.geometry import invert_rigid, quaternion_to_matrix, rigid_from_av2, rigid_from_nuscenes, transform_points
+from bevlab.geometry import (
+    invert_rigid,
+    quaternion_to_matrix,
+    rigid_from_av2,
+    rigid_from_nuscenes,
+    transform_points,
+)
 
 quats = st.tuples(*[st.floats(-1, 1) for _ in range(4)]).filter(lambda q: np.linalg.norm(q) > 0.1)
 

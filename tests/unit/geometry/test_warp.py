@@ -25,7 +25,9 @@ def checker(x_world: np.ndarray, y_world: np.ndarray) -> np.ndarray:
     return ((np.floor(x_world / SQUARE) + np.floor(y_world / SQUARE)) % 2).astype(np.float32)
 
 
-def render_ground_checkerboard(k: np.ndarray, world_from_cam: np.ndarray, hw, supersample: int = 4) -> np.ndarray:
+def render_ground_checkerboard(
+    k: np.ndarray, world_from_cam: np.ndarray, hw, supersample: int = 4
+) -> np.ndarray:
     """Ray-cast the ground plane z = 0 textured with a checkerboard (plain numpy), box-filtered."""
     h, w = hw
     s = supersample

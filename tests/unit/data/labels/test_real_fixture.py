@@ -1,9 +1,9 @@
 """Labels of the real nuScenes keyframe (scene-0061, CAM_FRONT); skipped when the fixture is absent."""
 
 import numpy as np
-import torch
 import pytest
 import shapely
+import torch
 
 from bevlab.data.labels.nuscenes import load_nuscenes, prepare_nuscenes, read_camera_labels
 from bevlab.data.protocol import BIT_FOV, BIT_UNMAPPED, PON_IGNORE_BIT, PON_NUSCENES_CLASSES, decode_bits
@@ -87,8 +87,15 @@ def test_data_module_on_the_real_keyframe(nuscenes_real_root, tmp_path):
 
     labels = tmp_path / "labels"
     prepare_nuscenes(nuscenes_real_root, "v1.0-mini", labels, progress=False)
-    dm = NuScenesDataModule(str(nuscenes_real_root), "v1.0-mini", labels=str(labels), train_scenes=["scene-0061"],
-                            val_scenes=["scene-0061"], image_size=(112, 200), classes="static_object")
+    dm = NuScenesDataModule(
+        str(nuscenes_real_root),
+        "v1.0-mini",
+        labels=str(labels),
+        train_scenes=["scene-0061"],
+        val_scenes=["scene-0061"],
+        image_size=(112, 200),
+        classes="static_object",
+    )
     batch = next(iter(dm.val_dataloader()))
     assert batch["images"].shape == (2 if len(dm.dataset("val")) > 1 else 1, 5, 3, 112, 200)
     # one keyframe: every frame of the clip is that keyframe
