@@ -41,18 +41,7 @@ def _nuscenes_arguments(parser: ArgumentParser) -> None:
     )
     parser.add_argument("--workers", type=int, default=1, help="parallel processes over scenes")
     parser.add_argument("--scenes", nargs="+", default=None, help="only these scene names (default: all)")
-    parser.add_argument(
-        "--overwrite",
-        action="store_true",
-        help="rewrite label files that exist (default: keep every valid file)",
-    )
-    parser.add_argument(
-        "--check",
-        type=int,
-        default=0,
-        help="render K samples (image, BEV labels, masks) to <out>/check/ for a person to look at",
-    )
-    parser.add_argument("--no-progress", dest="progress", action="store_false", help="hide the progress bar")
+    _output_arguments(parser, "samples")
 
 
 def _nuscenes_run(cfg: Namespace) -> int:
@@ -93,18 +82,7 @@ def _argoverse2_arguments(parser: ArgumentParser) -> None:
         default=DEFAULT_EVERY,
         help="label every K-th LiDAR sweep (10 Hz; the default 5 gives 2 Hz, nuScenes' keyframe rate)",
     )
-    parser.add_argument(
-        "--overwrite",
-        action="store_true",
-        help="rewrite label files that exist (default: keep every valid file)",
-    )
-    parser.add_argument(
-        "--check",
-        type=int,
-        default=0,
-        help="render K frames (image, BEV labels, masks) to <out>/check/ for a person to look at",
-    )
-    parser.add_argument("--no-progress", dest="progress", action="store_false", help="hide the progress bar")
+    _output_arguments(parser, "frames")
 
 
 def _argoverse2_run(cfg: Namespace) -> int:
@@ -124,6 +102,22 @@ def _argoverse2_run(cfg: Namespace) -> int:
     )
     _log_report(report, "logs", "camera frames")
     return 0
+
+
+def _output_arguments(parser: ArgumentParser, items: str) -> None:
+    """The options every ``bevlab prepare`` dataset shares: overwrite, check renders, progress bar."""
+    parser.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="rewrite label files that exist (default: keep every valid file)",
+    )
+    parser.add_argument(
+        "--check",
+        type=int,
+        default=0,
+        help=f"render K {items} (image, BEV labels, masks) to <out>/check/ for a person to look at",
+    )
+    parser.add_argument("--no-progress", dest="progress", action="store_false", help="hide the progress bar")
 
 
 def _log_report(report, scenes: str, frames: str) -> None:
