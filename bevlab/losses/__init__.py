@@ -1,6 +1,25 @@
-"""Losses: the focal loss with per-class alpha and the multi-term BEV segmentation objective."""
+"""Losses: the focal loss with per-class weights, the class-weighting schemes and the multi-term BEV
+segmentation objective."""
 
-from bevlab.losses.focal import alpha_from_frequencies, focal_loss
+from bevlab.losses.focal import (
+    CLASS_WEIGHTINGS,
+    ClassWeighting,
+    ClassWeights,
+    alpha_from_frequencies,
+    class_weights_from_frequencies,
+    focal_loss,
+    positive_weights_from_frequencies,
+)
 from bevlab.losses.segmentation import BEVSegmentationLoss, LossWeights
 
-__all__ = ["BEVSegmentationLoss", "LossWeights", "alpha_from_frequencies", "focal_loss"]
+__all__ = [
+    "CLASS_WEIGHTINGS",
+    "BEVSegmentationLoss",
+    "ClassWeighting",
+    "ClassWeights",
+    "LossWeights",
+    "alpha_from_frequencies",
+    "class_weights_from_frequencies",
+    "focal_loss",
+    "positive_weights_from_frequencies",
+]

@@ -1,5 +1,5 @@
-"""The training objective of SPEC §3.5: focal loss on the BEV, image static, image object and image occlusion
-outputs, with occluded cells down-weighted."""
+"""The training objective (docs/model.md, "Losses"): focal loss on the BEV, image static, image object and
+image occlusion outputs, with occluded cells down-weighted."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from dataclasses import dataclass
 import torch
 from torch import nn
 
-from bevlab.losses.focal import focal_loss
+from bevlab.losses.focal import ClassWeights, focal_loss
 from bevlab.models.layers import resize_to
 from bevlab.models.network import BEVNetOutput
 
@@ -25,7 +25,7 @@ class LossWeights:
 
 
 class BEVSegmentationLoss(nn.Module):
-    """Focal loss (per-class alpha) on every supervised output of :class:`~bevlab.models.BEVNet`.
+    """Focal loss (per-class weights) on every supervised output of :class:`~bevlab.models.BEVNet`.
 
     Regions: BEV cells that are ``valid & fov``; image pixels of ``image_mask``. Static and object classes
     weigh ``occluded_weight`` (default 0.1; 1.0 = the FOV setting) on occluded cells (BEV: ``fov & ~visible``;
@@ -34,7 +34,10 @@ class BEVSegmentationLoss(nn.Module):
 
     Args:
         num_static, num_objects, predict_occlusion: the class layout (static, objects, occlusion last).
-        alpha: ``K`` per-class focal alpha (None: no alpha weighting).
+        class_weights: ``K`` per-class weights of positives and negatives (None: none), see
+            :func:`~bevlab.losses.class_weights_from_frequencies`.
+        supervise_bev: apply the BEV term. False for the paper's Img rows (no BEV decoder, trained on
+            image-level labels only): then no BEV-space loss is computed and none reaches the network.
     """
 
     def __init__(
@@ -42,28 +45,43 @@ class BEVSegmentationLoss(nn.Module):
         num_static: int,
         num_objects: int,
         predict_occlusion: bool,
-        alpha: torch.Tensor | None = None,
+        class_weights: ClassWeights | None = None,
         gamma: float = 2.0,
         occluded_weight: float = 0.1,
         weights: LossWeights | Mapping[str, float] = LossWeights(),
+        supervise_bev: bool = True,
     ) -> None:
         super().__init__()
         if not 0.0 <= occluded_weight <= 1.0:
             raise ValueError(f"occluded_weight must be in [0, 1], got {occluded_weight}")
         self.num_static, self.num_objects, self.predict_occlusion = num_static, num_objects, predict_occlusion
         self.num_classes = num_static + num_objects + int(predict_occlusion)
-        if alpha is not None and alpha.shape != (self.num_classes,):
-            raise ValueError(f"alpha: expected {self.num_classes} values, got shape {tuple(alpha.shape)}")
-        self.register_buffer("alpha", alpha.float() if alpha is not None else None, persistent=False)
+        for name, value in zip(("positive", "negative"), class_weights or (None, None), strict=True):
+            if value is not None and value.shape != (self.num_classes,):
+                raise ValueError(
+                    f"class_weights.{name}: expected {self.num_classes} values, "
+                    f"got shape {tuple(value.shape)}"
+                )
+            self.register_buffer(f"{name}_weight", None if value is None else value.float(), persistent=False)
+        self.supervise_bev = supervise_bev
         self.gamma = gamma
         self.occluded_weight = occluded_weight
         self.weights = weights if isinstance(weights, LossWeights) else LossWeights(**dict(weights))
 
-    def _alpha(self, sl: slice) -> torch.Tensor | None:
-        return None if self.alpha is None else self.alpha[sl]
+    @property
+    def class_weights(self) -> ClassWeights | None:
+        """The per-class weights (on the module's device), or None."""
+        if self.positive_weight is None:
+            return None
+        return ClassWeights(self.positive_weight, self.negative_weight)
+
+    def _weights(self, sl: slice) -> ClassWeights | None:
+        cw = self.class_weights
+        return None if cw is None else cw.select(sl)
 
     def forward(self, out: BEVNetOutput, batch: Mapping[str, torch.Tensor]) -> dict[str, torch.Tensor]:
-        """Loss terms (unweighted) and ``loss`` (the weighted sum)."""
+        """Loss terms (unweighted: ``bev``, ``image_static``, ``image_occlusion``, ``image_objects``, each
+        when it applies) and ``loss`` (their weighted sum)."""
         ns, no, occ = self.num_static, self.num_objects, self.predict_occlusion
         k = self.num_classes
         labels = batch["labels"]  # b K gh gw
@@ -72,10 +90,14 @@ class BEVSegmentationLoss(nn.Module):
                 f"loss: labels have {labels.shape[1]} and logits {out.bev.shape[1]} channels, expected {k}"
             )
         ow = self.occluded_weight
-        region = (batch["valid"] & batch["fov"])[:, None].float()  # b 1 gh gw
-        down = torch.where(batch["visible"][:, None], 1.0, ow) * region
-        bev_weight = torch.cat([down.expand(-1, ns + no, -1, -1), region.expand(-1, int(occ), -1, -1)], dim=1)
-        terms = {"bev": focal_loss(out.bev, labels, bev_weight, self.alpha, self.gamma)}
+        terms: dict[str, torch.Tensor] = {}
+        if self.supervise_bev:
+            region = (batch["valid"] & batch["fov"])[:, None].float()  # b 1 gh gw
+            down = torch.where(batch["visible"][:, None], 1.0, ow) * region
+            bev_weight = torch.cat(
+                [down.expand(-1, ns + no, -1, -1), region.expand(-1, int(occ), -1, -1)], dim=1
+            )  # b K gh gw
+            terms["bev"] = focal_loss(out.bev, labels, bev_weight, self.class_weights, self.gamma)
 
         if out.image_static is not None:
             b, f = out.image_static.shape[:2]
@@ -87,11 +109,15 @@ class BEVSegmentationLoss(nn.Module):
             img_down = torch.where(occluded, ow, 1.0) * img_mask
             if ns:
                 terms["image_static"] = focal_loss(
-                    logits[:, :ns], img_labels[:, :ns], img_down, self._alpha(slice(0, ns)), self.gamma
+                    logits[:, :ns], img_labels[:, :ns], img_down, self._weights(slice(0, ns)), self.gamma
                 )
             if occ:
                 terms["image_occlusion"] = focal_loss(
-                    logits[:, ns:], img_labels[:, k - 1 :], img_mask, self._alpha(slice(k - 1, k)), self.gamma
+                    logits[:, ns:],
+                    img_labels[:, k - 1 :],
+                    img_mask,
+                    self._weights(slice(k - 1, k)),
+                    self.gamma,
                 )
             if out.image_objects is not None and no:
                 ref = batch["ref_index"].to(labels.device).long()
@@ -105,8 +131,13 @@ class BEVSegmentationLoss(nn.Module):
                     obj_logits,
                     obj_labels[:, ns : ns + no],
                     torch.where(obj_occluded, ow, 1.0) * obj_mask,
-                    self._alpha(slice(ns, ns + no)),
+                    self._weights(slice(ns, ns + no)),
                     self.gamma,
                 )
+        if not terms:
+            raise ValueError(
+                "loss: nothing is supervised (no BEV term and no image-level output): an image-only network "
+                "needs its image branch's labels"
+            )
         terms["loss"] = sum(getattr(self.weights, name) * value for name, value in terms.items())
         return terms

@@ -21,7 +21,12 @@ from rich.console import Console
 from bevlab.data.protocol import OCCLUSION
 from bevlab.errors import ConfigError, NonFiniteLossError
 from bevlab.geometry import BEVGrid
-from bevlab.losses import BEVSegmentationLoss, LossWeights, alpha_from_frequencies
+from bevlab.losses import (
+    BEVSegmentationLoss,
+    ClassWeighting,
+    LossWeights,
+    class_weights_from_frequencies,
+)
 from bevlab.metrics import BEVIoU, class_thresholds, iou_results, iou_table
 from bevlab.models.aggregators import MaskedMax
 from bevlab.models.backbones import ResNetBackbone
@@ -44,13 +49,21 @@ class BEVSegmentationTask(L.LightningModule):
         aggregator: factory of the temporal aggregator: ``ReferenceOnly`` (no Temp), ``MaskedMax`` (default)
             or ``MaskedMean``.
         bev_decoder: factory of the BEV decoder (default ``ResidualBEVDecoder``); None: the warped image-level
-            outputs are the prediction (the paper's "Img" rows).
+            outputs are the prediction (the paper's "Img" rows, trained on image-level labels only).
         post_mean: the "Post" baseline (see :class:`~bevlab.models.BEVNet`).
         class_names: output channel order (static, objects, then ``occlusion`` when predicted); with ``grid``,
             ``static_classes`` and ``object_classes`` linked from the data module by the CLI.
         margins: extended-grid margins (metres): left/right, near, far.
-        class_frequencies: positive fraction per class on the training split (focal alpha); None: alpha 0.5.
-        alpha_power: how strongly alpha follows the frequencies (see ``alpha_from_frequencies``).
+        class_frequencies: positive fraction per class on the training split (for the class weights); None:
+            no class weights.
+        class_weighting: ``frequency`` (default, the paper: positives of rarer classes weigh more, negatives
+            1), ``balance`` (bevlab 0.1: alpha-balanced within each class) or ``none``; see docs/model.md.
+        class_weight_power: how strongly the weights follow the frequencies (None: the scheme's default, 0.6
+            for ``frequency``, 0.5 for ``balance``).
+        max_class_weight: the largest positive weight of the ``frequency`` scheme.
+        supervise_warped_image: without a BEV decoder, also apply the BEV loss to the warped image-level
+            logits. That is the "Img (BEV-supervised)" row, a stronger baseline than the paper's Img row
+            (which trains on image-level labels only, the default); an error with a BEV decoder.
         focal_gamma: focal-loss gamma (the paper: 2).
         occluded_weight: loss weight of occluded cells (default 0.1; 1.0 = the FOV setting).
         loss_weights: weight of every loss term (default: the authors' 1 / 2 / 20 / 0.002).
@@ -76,7 +89,10 @@ class BEVSegmentationTask(L.LightningModule):
         grid: BEVGrid | None = None,
         margins: tuple[float, float, float] = (12.0, 12.0, 12.0),
         class_frequencies: Mapping[str, float] | None = None,
-        alpha_power: float = 0.5,
+        class_weighting: ClassWeighting = "frequency",
+        class_weight_power: float | None = None,
+        max_class_weight: float = 40.0,
+        supervise_warped_image: bool = False,
         focal_gamma: float = 2.0,
         occluded_weight: float = 0.1,
         loss_weights: LossWeights = DEFAULT_LOSS_WEIGHTS,
@@ -120,21 +136,23 @@ class BEVSegmentationTask(L.LightningModule):
             post_mean=post_mean,
             pose_noise_std=eval_pose_noise_std,
         )
-        if class_frequencies is None:
-            log.warning(
-                "no class_frequencies (the data module has none): focal-loss alpha is 0.5 for every class"
+        if supervise_warped_image and bev_decoder is not None:
+            raise ConfigError(
+                "applies to networks without a BEV decoder (the warped image-level logits are their BEV "
+                "prediction); set bev_decoder: null or leave it false",
+                field="supervise_warped_image",
             )
-            alpha = torch.full((len(self.class_names),), 0.5)
-        else:
-            alpha = alpha_from_frequencies(self.class_names, class_frequencies, power=alpha_power)
         self.loss = BEVSegmentationLoss(
             len(self.static_classes),
             len(self.object_classes),
             self.predict_occlusion,
-            alpha,
+            _class_weights(
+                class_weighting, self.class_names, class_frequencies, class_weight_power, max_class_weight
+            ),
             focal_gamma,
             occluded_weight,
             loss_weights,
+            supervise_bev=bev_decoder is not None or supervise_warped_image,
         )
         self.thresholds = class_thresholds(self.class_names, thresholds)
         self.metrics = torch.nn.ModuleDict(
@@ -278,16 +296,13 @@ class BEVSegmentationTask(L.LightningModule):
         self._panels = []
 
     def _split_name(self, stage: str) -> str:
-        """``val`` / ``test`` and what the data module says about it (its class, split and version)."""
+        """What the data module says the stage's data is (``BEVDataModule.split_description``)."""
+        from bevlab.data.base import BEVDataModule
+
         dm = getattr(self._trainer, "datamodule", None) if self._trainer is not None else None
-        if dm is None:
-            return stage
-        details = [type(dm).__name__]
-        for attr in (f"{stage}_split", "split", "version"):
-            value = getattr(dm, attr, None)
-            if isinstance(value, str):
-                details.append(f"{attr}={value}")
-        return f"{stage} ({', '.join(details)})"
+        if isinstance(dm, BEVDataModule):
+            return dm.split_description(stage)
+        return stage if dm is None else f"{stage} ({type(dm).__name__})"
 
     def _skip_images(self) -> bool:
         t = self._trainer
@@ -316,6 +331,31 @@ class BEVSegmentationTask(L.LightningModule):
             return optimizer
         scheduler = self.lr_scheduler_factory(optimizer)
         return {"optimizer": optimizer, "lr_scheduler": {"scheduler": scheduler, "monitor": self.monitor}}
+
+
+def _class_weights(
+    scheme: str,
+    class_names: Sequence[str],
+    frequencies: Mapping[str, float] | None,
+    power: float | None,
+    max_weight: float,
+):
+    """The loss's class weights; option errors name the task's option."""
+    if scheme == "none":
+        return None
+    if frequencies is None:
+        log.warning(
+            "no class_frequencies (the data module has none): class_weighting=%s has nothing to weigh by, "
+            "every class weighs the same",
+            scheme,
+        )
+        return None
+    try:
+        return class_weights_from_frequencies(
+            scheme, class_names, frequencies, power=power, max_weight=max_weight
+        )
+    except ValueError as err:
+        raise ConfigError(str(err), field="class_weighting") from err
 
 
 def _as_grid(grid: BEVGrid | Mapping | None) -> BEVGrid:

@@ -9,3 +9,4 @@ model:
     bev_decoder:
       class_path: bevlab.models.ResidualBEVDecoder
     post_mean: false
+    supervise_warped_image: false

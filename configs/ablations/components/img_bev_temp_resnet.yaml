@@ -20,3 +20,4 @@ model:
     bev_decoder:
       class_path: bevlab.models.ResidualBEVDecoder
     post_mean: false
+    supervise_warped_image: false

@@ -9,3 +9,4 @@ model:
     bev_decoder:
       class_path: bevlab.models.ResidualBEVDecoder
     post_mean: true
+    supervise_warped_image: false

@@ -1,4 +1,5 @@
-"""Focal loss against hand-computed values; alpha from frequencies; the multi-term objective's weights."""
+"""Focal loss against hand-computed values; class weights from frequencies; the multi-term objective's
+weights."""
 
 from __future__ import annotations
 
@@ -8,14 +9,29 @@ import math
 import pytest
 import torch
 
-from bevlab.losses import BEVSegmentationLoss, LossWeights, alpha_from_frequencies, focal_loss
+from bevlab.losses import (
+    BEVSegmentationLoss,
+    ClassWeights,
+    LossWeights,
+    alpha_from_frequencies,
+    class_weights_from_frequencies,
+    focal_loss,
+    positive_weights_from_frequencies,
+)
 from bevlab.models.network import BEVNetOutput
 
 
-def by_hand(logit: float, target: int, alpha: float | None, gamma: float = 2.0) -> float:
+def by_hand(
+    logit: float, target: int, alpha: float | None, gamma: float = 2.0, negative: float | None = None
+) -> float:
+    """Focal loss of one element; ``alpha`` weighs a positive, ``negative`` (default ``1 - alpha``) a
+    negative."""
     p = 1 / (1 + math.exp(-logit))
     p_t = p if target else 1 - p
-    a_t = 1.0 if alpha is None else (alpha if target else 1 - alpha)
+    if alpha is None:
+        a_t = 1.0
+    else:
+        a_t = alpha if target else (1 - alpha if negative is None else negative)
     return -a_t * (1 - p_t) ** gamma * math.log(p_t)
 
 
@@ -24,7 +40,7 @@ def test_focal_loss_matches_the_formula():
     targets = torch.tensor([[[[1, 0]], [[0, 1]]]], dtype=torch.bool)
     weight = torch.tensor([[[[1.0, 0.25]]]], dtype=torch.float64)  # 1 1 1 2, broadcast over classes
     alpha = torch.tensor([0.7, 0.2], dtype=torch.float64)
-    got = focal_loss(logits, targets, weight, alpha, gamma=2.0)
+    got = focal_loss(logits, targets, weight, ClassWeights(alpha, 1 - alpha), gamma=2.0)
     terms = [
         (1.0, by_hand(2.0, 1, 0.7)),
         (0.25, by_hand(-1.0, 0, 0.7)),
@@ -37,6 +53,21 @@ def test_focal_loss_matches_the_formula():
     bce = torch.nn.functional.binary_cross_entropy_with_logits(logits, targets.double(), reduction="none")
     w = weight.expand_as(bce)
     assert no_alpha.item() == pytest.approx(float((bce * w).sum() / w.sum()), rel=1e-10)
+
+
+def test_focal_loss_weighs_positives_and_negatives_by_class():
+    logits = torch.tensor([[[[2.0, -1.0]], [[0.5, -3.0]]]], dtype=torch.float64)  # 1 2 1 2
+    targets = torch.tensor([[[[1, 0]], [[0, 1]]]], dtype=torch.bool)
+    weight = torch.ones(1, 1, 1, 2, dtype=torch.float64)
+    cw = ClassWeights(torch.tensor([3.0, 10.0]), torch.tensor([1.0, 0.5]))
+    got = focal_loss(logits, targets, weight, cw, gamma=2.0)
+    expected = (
+        by_hand(2.0, 1, 3.0)
+        + by_hand(-1.0, 0, 3.0, negative=1.0)
+        + by_hand(0.5, 0, 10.0, negative=0.5)
+        + by_hand(-3.0, 1, 10.0)
+    ) / 4
+    assert got.item() == pytest.approx(expected, rel=1e-10)
 
 
 def test_focal_loss_with_nothing_to_learn_is_zero_and_differentiable():
@@ -63,6 +94,40 @@ def test_alpha_from_frequencies(caplog):
         alpha_from_frequencies(names, {"a": 2.0, "b": 0.1, "c": 0.1})
 
 
+def test_positive_weights_grow_as_classes_get_rarer(caplog):
+    names = ("drivable", "crossing", "car", "pedestrian")
+    freqs = {"drivable": 0.4, "crossing": 0.04, "car": 0.01, "pedestrian": 1e-5}
+    w = positive_weights_from_frequencies(names, freqs, power=0.5, max_weight=40.0)
+    # (f_max / f) ** 0.5: 1, sqrt(10), sqrt(40), sqrt(40000) = 200 -> capped at 40
+    assert w.tolist() == pytest.approx([1.0, math.sqrt(10), math.sqrt(40), 40.0], rel=1e-6)
+    assert positive_weights_from_frequencies(names, freqs, power=0.0).tolist() == [1.0] * 4
+    full = positive_weights_from_frequencies(names, freqs, power=1.0, max_weight=1e9)
+    # power 1: every class's positives weigh as much in total as the most frequent class's
+    totals = [wc * freqs[n] for wc, n in zip(full.tolist(), names, strict=True)]
+    assert totals == pytest.approx([0.4] * 4, rel=1e-4)
+    with caplog.at_level(logging.WARNING, logger="bevlab.losses"):
+        assert positive_weights_from_frequencies(names, None).tolist() == [1.0] * 4
+        assert positive_weights_from_frequencies(names, {"drivable": 0.1, "car": 0.001}).tolist() == (
+            pytest.approx([1.0, 1.0, 100**0.6, 1.0])
+        )
+    assert "no class frequency for crossing, pedestrian" in caplog.text
+    with pytest.raises(ValueError, match="max_weight >= 1"):
+        positive_weights_from_frequencies(names, freqs, max_weight=0.5)
+
+
+def test_class_weighting_schemes():
+    names, freqs = ("a", "b"), {"a": 0.5, "b": 0.02}
+    frequency = class_weights_from_frequencies("frequency", names, freqs)
+    assert frequency.positive.tolist() == pytest.approx([1.0, 25**0.6], rel=1e-6)  # default power 0.6
+    assert frequency.negative.tolist() == [1.0, 1.0]
+    balance = class_weights_from_frequencies("balance", names, freqs)
+    alpha = alpha_from_frequencies(names, freqs, power=0.5)
+    assert torch.equal(balance.positive, alpha) and torch.allclose(balance.negative, 1 - alpha)
+    assert class_weights_from_frequencies("none", names, freqs) is None
+    with pytest.raises(ValueError, match="class weighting must be one of"):
+        class_weights_from_frequencies("inverse", names, freqs)
+
+
 def _bev_batch():
     """One sample, 2 static classes + occlusion on a 1 x 4 grid: cells visible, occluded, outside FOV,
     invalid."""
@@ -81,7 +146,7 @@ def test_bev_term_down_weights_occluded_cells_but_not_the_occlusion_map():
     logits = torch.tensor(
         [[[[0.3, -0.2, 5.0, 5.0]], [[-1.0, 0.4, 5.0, 5.0]], [[0.1, 0.9, 5.0, 5.0]]]], dtype=torch.float64
     )
-    loss = BEVSegmentationLoss(2, 0, True, alpha=None, gamma=2.0, occluded_weight=0.1)
+    loss = BEVSegmentationLoss(2, 0, True, class_weights=None, gamma=2.0, occluded_weight=0.1)
     terms = loss(BEVNetOutput(logits, None, None, torch.zeros(1, 1, dtype=torch.long)), batch)
     # cell 0 visible (w 1), cell 1 occluded (0.1 for static classes, 1 for occlusion), cells 2-3 ignored
     parts = [

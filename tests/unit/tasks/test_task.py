@@ -65,7 +65,7 @@ def test_fit_and_validate_print_the_table_and_save_pictures(dm, tmp_path, capsys
     t = trainer(tmp_path)
     t.fit(task, dm)
     out = " ".join(capsys.readouterr().out.split())
-    assert "BEV IoU [%], split 'val (WarpedWorldDataModule)'" in out and "6 classes" in out
+    assert "BEV IoU [%], split 'val (WarpedWorldDataModule: 2 scenes)'" in out and "6 classes" in out
     assert "no ground truth (left out of the means): occlusion" in out  # the flat world occludes nothing
     pictures = sorted((tmp_path / "val_images").glob("*.png"))
     assert [p.name for p in pictures] == ["epoch000_0.png", "epoch000_1.png"]  # 2 val clips < 3 asked for
@@ -83,7 +83,7 @@ def test_fit_and_validate_print_the_table_and_save_pictures(dm, tmp_path, capsys
     ):
         assert key in metrics, key
     t.test(task, dm)
-    assert "split 'test (WarpedWorldDataModule)'" in " ".join(capsys.readouterr().out.split())
+    assert "split 'test (WarpedWorldDataModule: 2 scenes)'" in " ".join(capsys.readouterr().out.split())
     assert "test/iou/walkway" in t.callback_metrics
 
 
@@ -100,7 +100,7 @@ def test_load_from_checkpoint_gives_identical_outputs(dm, tmp_path):
     with torch.no_grad():
         assert torch.equal(task(batch).bev, restored(batch).bev)
     assert restored.class_names == task.class_names and restored.grid == task.grid
-    assert torch.equal(restored.loss.alpha, task.loss.alpha)
+    assert torch.equal(restored.loss.positive_weight, task.loss.positive_weight)
 
 
 def test_tensorboard_pictures_and_scheduler(dm, tmp_path):
@@ -138,7 +138,57 @@ def test_layout_errors(dm):
         )
 
 
-def test_missing_frequencies_fall_back_to_uniform_alpha(dm, caplog):
+def test_missing_frequencies_fall_back_to_no_class_weights(dm, caplog):
     task = tiny(dm, class_frequencies=None)
-    assert torch.equal(task.loss.alpha, torch.full((len(dm.class_names),), 0.5))
+    assert task.loss.class_weights is None
     assert "no class_frequencies" in caplog.text
+
+
+def test_class_weighting_options(dm):
+    freqs = dm.class_frequencies()
+    frequency = tiny(dm).loss.class_weights  # the default: the paper's frequency scheme
+    rarest = min(freqs, key=lambda n: freqs[n] if freqs[n] > 0 else 1.0)
+    i, j = dm.class_names.index(max(freqs, key=freqs.get)), dm.class_names.index(rarest)
+    assert frequency.positive[i] == 1.0 and frequency.positive[j] > 1.0
+    assert torch.equal(frequency.negative, torch.ones(len(dm.class_names)))
+    balance = tiny(dm, class_weighting="balance").loss.class_weights
+    assert torch.allclose(balance.positive + balance.negative, torch.ones(len(dm.class_names)))
+    assert tiny(dm, class_weighting="none").loss.class_weights is None
+    from bevlab.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="class_weighting"):
+        tiny(dm, class_weighting="inverse")
+
+
+def _gradients(task: BEVSegmentationTask, batch: dict) -> dict[str, torch.Tensor]:
+    task.zero_grad()
+    task.train()
+    task.loss(task.net(batch), batch)["loss"].backward()
+    return {n: p.grad.clone() for n, p in task.named_parameters() if p.grad is not None}
+
+
+def test_img_rows_get_no_bev_space_gradient(dm):
+    """The paper's Img row trains on image-level labels only: changing the BEV labels (image labels kept)
+    changes no gradient; the "Img (BEV-supervised)" variant and a BEV decoder do get BEV gradients."""
+    from bevlab.testing import random_clip
+
+    batch = random_clip(2, 2, (40, 64), dm.grid, dm.class_names, seed=3)
+    other = dict(batch, labels=~batch["labels"])  # every BEV label flipped, image-level labels unchanged
+    img = tiny(dm, bev_decoder=None)
+    assert "bev" not in img.loss(img.net(batch), batch)
+    before, after = _gradients(img, batch), _gradients(img, other)
+    assert before and before.keys() == after.keys()
+    assert all(torch.equal(before[n], after[n]) for n in before)
+    supervised = tiny(dm, bev_decoder=None, supervise_warped_image=True)
+    before, after = _gradients(supervised, batch), _gradients(supervised, other)
+    assert any(not torch.equal(before[n], after[n]) for n in before)
+    assert any(
+        not torch.equal(b, a)
+        for b, a in zip(
+            _gradients(tiny(dm), batch).values(), _gradients(tiny(dm), other).values(), strict=True
+        )
+    )
+    from bevlab.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="supervise_warped_image"):
+        tiny(dm, supervise_warped_image=True)
