@@ -99,8 +99,9 @@ def alpha_from_frequencies(
 
     ``alpha / (1 - alpha) = ((1 - f) / f) ** power`` for the positive fraction ``f`` of the class:
     ``power = 1`` balances positives and negatives fully (``alpha = 1 - f``), ``power = 0`` gives 0.5 for
-    every class. Clamped to ``limits``. Without frequencies (None) or for a class missing from them, alpha is 0.5 (with a
-    warning). Classes are not weighted against each other: every class's loss keeps a total weight near 1.
+    every class. Clamped to ``limits``. Without frequencies (None) or for a class missing from them, alpha is
+    0.5 (with a warning). Classes are not weighted against each other: every class's loss keeps a total
+    weight near 1.
     """
     names = tuple(class_names)
     if frequencies is None:
