@@ -4,6 +4,7 @@ run with its saved config and best checkpoint, sweep evaluation-time options, an
 - :mod:`bevlab.ablation.grid` — the grid file (rows or axes, seeds, setup commands, sweeps, table columns);
 - :mod:`bevlab.ablation.plan` — runs, their folders and their exact ``bevlab fit`` / ``bevlab test`` commands;
 - :mod:`bevlab.ablation.runner` — K concurrent subprocesses (GPU / CPU-thread slots), resume, failures;
+- :mod:`bevlab.ablation.selection` — checkpoint selection on held-out data (the study protocol);
 - :mod:`bevlab.ablation.report` — results.csv, sweeps.csv, results.md, sweeps.png;
 - :mod:`bevlab.ablation.run` — :func:`run_grid`, what `bevlab ablate` calls.
 
@@ -14,7 +15,15 @@ from bevlab.ablation.grid import Grid, GridError, Row, Sweep, SweepPoint, load_g
 from bevlab.ablation.plan import MAIN_EVAL, Evaluation, Run, plan_runs
 from bevlab.ablation.report import components, write_report
 from bevlab.ablation.run import run_grid
-from bevlab.ablation.runner import GridRunError, Runner, Slot, best_checkpoint, make_slots
+from bevlab.ablation.runner import (
+    GridRunError,
+    Runner,
+    Slot,
+    best_checkpoint,
+    last_checkpoint,
+    make_slots,
+)
+from bevlab.ablation.selection import HeldOutSelection, read_selection
 
 __all__ = [
     "MAIN_EVAL",
@@ -22,6 +31,7 @@ __all__ = [
     "Grid",
     "GridError",
     "GridRunError",
+    "HeldOutSelection",
     "Row",
     "Run",
     "Runner",
@@ -30,9 +40,11 @@ __all__ = [
     "SweepPoint",
     "best_checkpoint",
     "components",
+    "last_checkpoint",
     "load_grid",
     "make_slots",
     "plan_runs",
+    "read_selection",
     "run_grid",
     "write_report",
 ]

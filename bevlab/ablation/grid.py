@@ -24,6 +24,8 @@ A grid is a YAML file (see docs/ablation.md)::
         option: model.init_args.eval_pose_noise_std  # shorthand: one option, x = its value
         values: [0.0, 0.5]                           # (or {x: value})
     table: {columns: [Image, BEV, Temp, Backbone]}   # component columns of results.md
+    selection: best                                  # best (on val, which must share no scene with test)
+                                                     # or last: the checkpoint that test evaluates
 
 An overlay is a config file (a path) or an inline config fragment (a mapping, nested like a config file).
 Sweeps change only the options of ``bevlab test`` on a trained run: nothing is retrained per point.
@@ -46,7 +48,9 @@ Overlay = Path | dict
 COMPONENTS = ("Image", "BEV", "Temp", "Post", "Backbone")
 """Component columns results.md can show (read from each run's saved config)."""
 
-_GRID_KEYS = {"title", "base", "setup", "seeds", "rows", "axes", "test", "sweeps", "table"}
+_GRID_KEYS = {"title", "base", "setup", "seeds", "rows", "axes", "test", "sweeps", "table", "selection"}
+SELECTIONS = ("best", "last")
+"""How a run's tested checkpoint is chosen: ModelCheckpoint's best on the val stage, or the last one."""
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9+_.,= ()-]*$")
 
 
@@ -103,6 +107,8 @@ class Grid:
     test: dict = field(default_factory=dict)
     sweeps: tuple[Sweep, ...] = ()
     columns: tuple[str, ...] = COMPONENTS
+    selection: str = "best"
+    """``best`` (on val: the val and test stages must share no scene) or ``last``."""
 
     def row(self, name: str) -> Row:
         for r in self.rows:
@@ -182,6 +188,9 @@ def load_grid(path: str | Path) -> Grid:
         raise GridError(
             f"grid {path}: table.columns must be among {list(COMPONENTS)} (got {bad or list(table)})"
         )
+    selection = raw.get("selection", "best")
+    if selection not in SELECTIONS:
+        raise GridError(f"grid {path}: selection must be one of {list(SELECTIONS)}, got {selection!r}")
     return Grid(
         path=path,
         title=str(raw.get("title") or path.stem),
@@ -192,6 +201,7 @@ def load_grid(path: str | Path) -> Grid:
         test=test,
         sweeps=sweeps,
         columns=columns,
+        selection=selection,
     )
 
 

@@ -10,6 +10,7 @@ Folder of a grid (``--out``)::
     OUT/<row>/seed<k>/fit.log              everything bevlab fit printed
     OUT/<row>/seed<k>/config.yaml          the run's config as LightningCLI saved it (what ran)
     OUT/<row>/seed<k>/checkpoints/         ModelCheckpoint's files
+    OUT/<row>/seed<k>/selection.json       what selects the tested checkpoint, on which data
     OUT/<row>/seed<k>/eval/<name>/         test.log, overlay.yaml, results.json, config.yaml of an evaluation
 """
 
@@ -55,6 +56,8 @@ class Run:
     files in the run folder), extra overlays of the command line."""
     inline: dict[Path, dict] = field(default_factory=dict)
     evaluations: list[Evaluation] = field(default_factory=list)
+    selection: str = "best"
+    """Which checkpoint the evaluations test: ``best`` on val (checked to be held out) or ``last``."""
 
     @property
     def name(self) -> str:
@@ -108,6 +111,8 @@ class Run:
             )
             h.update(b"\0")
         h.update(json.dumps(self.own_overlay_config(), sort_keys=True).encode())
+        if self.selection != "best":  # (so that fingerprints of grids made before selection stay the same)
+            h.update(f"selection={self.selection}".encode())
         return h.hexdigest()[:16]
 
     def write_overlays(self) -> None:
@@ -118,9 +123,13 @@ class Run:
 
     # ------------------------------------------------------------------------------------------ commands
     def fit_command(self, launcher: Sequence[str], resume_from: Path | None = None) -> list[str]:
+        """``bevlab fit`` with the run's configs, plus the :class:`~bevlab.ablation.HeldOutSelection`
+        callback (appended to the configs' callbacks), which refuses to select on data the test reports."""
         cmd = [*launcher, "-m", "bevlab", "fit"]
         for path in (*self.configs, self.own_overlay):
             cmd += ["--config", str(path)]
+        check = {"class_path": "bevlab.ablation.HeldOutSelection", "init_args": {"selection": self.selection}}
+        cmd.append(f"--trainer.callbacks+={json.dumps(check)}")
         if resume_from is not None:
             cmd += ["--ckpt_path", str(resume_from)]
         return cmd
@@ -174,7 +183,7 @@ def plan_runs(
             for i, overlay in enumerate(row.overlays):
                 configs.append(_overlay_file(folder, i, overlay, inline))
             configs += [Path(p).resolve() for p in extra_overlays]
-            run = Run(row, seed, folder, tuple(configs), inline)
+            run = Run(row, seed, folder, tuple(configs), inline, selection=grid.selection)
             run.evaluations = evaluations(grid, row)
             runs.append(run)
     return runs

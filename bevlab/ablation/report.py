@@ -19,6 +19,7 @@ import yaml
 
 from bevlab.ablation.grid import Grid
 from bevlab.ablation.plan import MAIN_EVAL, Run, read_status
+from bevlab.ablation.selection import describe_selection, read_selection
 from bevlab.metrics import MEAN_GROUPS, read_results
 
 SHORT_NAMES = {
@@ -137,6 +138,7 @@ def collect(runs: Sequence[Run]) -> tuple[list[dict], list[dict]]:
         elif main.get("status") == "done":
             results = read_results(main["results"])
             record.update(status="done", split=results["split"], samples=results["samples"])
+            record["selected_on"] = describe_selection(read_selection(run.dir)) or fit.get("selection")
             record.update(_metric_columns(results))
         record.update(
             fit_seconds=fit.get("seconds"),
@@ -318,12 +320,14 @@ def write_markdown(
     seeds = sorted({r["seed"] for r in records})
     lines = [f"# {grid.title}", "", "Made by `bevlab ablate` with:", "", "```bash", command, "```", ""]
     if done:
-        split = done[0].get("split", "?")
+        splits = sorted({str(r.get("split", "?")) for r in done})
         samples = sorted({r.get("samples") for r in done})
+        selections = sorted({str(r.get("selected_on") or "?") for r in done})
         lines += [
-            f"IoU [%] on `{split}` ({', '.join(map(str, samples))} clips), mean ± sample std over seeds "
-            f"{', '.join(map(str, seeds))}; best value per column in bold. Components are read from each "
-            "run's saved config.yaml. Per-run numbers: results.csv.",
+            f"IoU [%] on `{'`, `'.join(splits)}` ({', '.join(map(str, samples))} clips), mean ± sample std "
+            f"over seeds {', '.join(map(str, seeds))}; best value per column in bold. Checkpoints: "
+            f"{'; '.join(selections)}. Components are read from each run's saved config.yaml. Per-run "
+            "numbers: results.csv.",
             "",
         ]
     for setting in ("visible", "fov"):

@@ -133,6 +133,16 @@ def best_checkpoint(folder: Path) -> Path:
     return newest.resolve()
 
 
+def last_checkpoint(folder: Path) -> Path:
+    """``last.ckpt`` (ModelCheckpoint's ``save_last``), else the newest checkpoint."""
+    if (folder / "last.ckpt").is_file():
+        return (folder / "last.ckpt").resolve()
+    files = sorted(folder.glob("*.ckpt"), key=lambda p: p.stat().st_mtime)
+    if not files:
+        raise FileNotFoundError(f"no checkpoint in {folder}")
+    return files[-1].resolve()
+
+
 class Runner:
     """Executes runs on slots; ``on_event(run, text, done_steps)`` reports progress (from worker threads)."""
 
@@ -250,7 +260,9 @@ class Runner:
             try:
                 if not run.saved_config.is_file():
                     raise FileNotFoundError(f"bevlab fit wrote no {run.saved_config}")
-                fit.update(status="done", checkpoint=str(best_checkpoint(run.dir / "checkpoints")))
+                folder = run.dir / "checkpoints"
+                chosen = last_checkpoint(folder) if run.selection == "last" else best_checkpoint(folder)
+                fit.update(status="done", checkpoint=str(chosen), selection=run.selection)
                 fit["config"] = str(run.saved_config)
             except (FileNotFoundError, RuntimeError, KeyError) as err:
                 fit.update(status="failed", error=str(err))

@@ -5,7 +5,8 @@ its synchronised camera image, :func:`~bevlab.data.labels.argoverse2.log_frames`
 around a reference frame (:mod:`bevlab.data.clips`). Poses are in the reference frame's ground frame (its ego
 frame lowered onto the road, SPEC §1), so hills are handled per reference. Batches follow
 :mod:`bevlab.data.batch`; the class lists come from :data:`~bevlab.data.protocol.ARGOVERSE2_LAYOUT`. Splits
-are Argoverse 2's own train / val folders. See docs/data.md.
+are Argoverse 2's own train / val / test folders; the test stage is the val folder where test/ has no labels
+(the real test split is not annotated). See docs/data.md.
 """
 
 from __future__ import annotations
@@ -28,8 +29,8 @@ log = logging.getLogger("bevlab.data")
 DEFAULT_ROOT = "data/synthetic-av2"
 """The built-in synthetic world in Argoverse 2 format, generated (with its labels) on first use."""
 DEFAULT_SYNTH = {"preset": "small", "scenes": 8, "samples_per_scene": 8, "image_size": (128, 96), "seed": 0}
-"""How the built-in synthetic Argoverse 2 world is generated: 6 train + 2 val logs of 36 sweeps."""
-STAGES = ("train", "val")
+"""How the built-in synthetic Argoverse 2 world is generated: 6 train, 1 val and 1 test log of 36 sweeps."""
+STAGES = ("train", "val", "test")
 
 
 def default_labels(root: str | Path) -> Path:
@@ -64,12 +65,14 @@ class Argoverse2DataModule(ClipDataModule):
     """Clips of Argoverse 2 (or of the synthetic world written in Argoverse 2 format).
 
     Args:
-        root: Argoverse 2 Sensor Dataset root holding ``train/`` and ``val/`` log folders. The default is the
-            built-in synthetic world, generated with its labels on first use when missing.
+        root: Argoverse 2 Sensor Dataset root holding ``train/``, ``val/`` (and ``test/``) log folders. The
+            default is the built-in synthetic world, generated with its labels on first use when missing.
         labels: folder holding one ``bevlab prepare argoverse2`` label folder per split (``<labels>/train``,
-            ``<labels>/val``); default ``<root>-labels``.
+            ``<labels>/val``, ``<labels>/test``); default ``<root>-labels``. Without ``<labels>/test`` the
+            test stage (what ``bevlab test`` reports) is the val split.
         train_logs: only these training log ids (default: every log of the train labels).
         val_logs: only these validation log ids (default: every log of the val labels).
+        test_logs: only these test log ids (default: every log of the test labels).
         camera: the camera of the clips (portrait ``ring_front_center`` by default).
         image_size: (H, W) the images are resized to (K scaled to match); portrait like the camera.
         train_num_frames, train_ref_index, train_gap, eval_num_frames, eval_ref_index, eval_gap: the clips, as
@@ -91,6 +94,7 @@ class Argoverse2DataModule(ClipDataModule):
         labels: str | None = None,
         train_logs: list[str] | None = None,
         val_logs: list[str] | None = None,
+        test_logs: list[str] | None = None,
         camera: str = "ring_front_center",
         image_size: tuple[int, int] = (128, 96),
         train_num_frames: int = 4,
@@ -129,7 +133,7 @@ class Argoverse2DataModule(ClipDataModule):
 
         if camera not in CAMERAS:
             raise ConfigError(f"camera: unknown {camera!r}; Argoverse 2 cameras are {', '.join(CAMERAS)}")
-        for name, logs in (("train_logs", train_logs), ("val_logs", val_logs)):
+        for name, logs in (("train_logs", train_logs), ("val_logs", val_logs), ("test_logs", test_logs)):
             if logs is not None and not logs:
                 raise ConfigError(f"{name}: give at least one log id (or leave it unset)")
         self.static_classes, self.object_classes, self.predict_occlusion = resolve_classes(
@@ -138,7 +142,7 @@ class Argoverse2DataModule(ClipDataModule):
         self.grid = BEVGrid()
         self.root, self.camera = Path(root), camera
         self.labels_dir = Path(labels) if labels else default_labels(root)
-        self.logs = {"train": train_logs, "val": val_logs}
+        self.logs = {"train": train_logs, "val": val_logs, "test": test_logs}
 
     # ------------------------------------------------------------------------------------------ data on disk
     @property
@@ -149,7 +153,7 @@ class Argoverse2DataModule(ClipDataModule):
         """Generate the built-in synthetic world and its labels when they are the default and missing."""
         if not self.is_default_synthetic:
             return
-        if not all((self.root / s).is_dir() for s in STAGES):
+        if not all((self.root / s).is_dir() for s in ("train", "val")):
             try:
                 from bevlab.data.synth import generate
             except ImportError as err:
@@ -161,7 +165,7 @@ class Argoverse2DataModule(ClipDataModule):
             generate(self.root, "av2", **DEFAULT_SYNTH)
         from bevlab.data.labels.argoverse2 import prepare_argoverse2
 
-        for stage in STAGES:
+        for stage in (s for s in STAGES if (self.root / s).is_dir()):
             manifest = read_manifest(self.labels_dir / stage)
             if manifest is None or not manifest.complete:  # missing or interrupted: (re)run, it resumes
                 log.info(
@@ -217,10 +221,10 @@ class Argoverse2DataModule(ClipDataModule):
             on_bad_sample=self.on_bad_sample,
         )
         datasets = {}
-        for name, sampler, augment in (
-            ("train", self.train_clips, self.color_jitter()),
-            ("val", self.eval_clips, None),
-        ):
+        stages = [("train", self.train_clips, self.color_jitter()), ("val", self.eval_clips, None)]
+        if self.has_test_split():
+            stages.append(("test", self.eval_clips, None))
+        for name, sampler, augment in stages:
             logs, every = self._stage_logs(name)
             split_dir = self.root / name
             if not split_dir.is_dir():
@@ -235,18 +239,27 @@ class Argoverse2DataModule(ClipDataModule):
                 )
             empty = [log_id for log_id, recs in index.items() if not recs]
             if empty:
-                raise DataError(
-                    f"{name} logs without a labelled {self.camera} frame: {', '.join(empty[:5])}"
-                )
+                raise DataError(f"{name} logs without a labelled {self.camera} frame: {', '.join(empty[:5])}")
             datasets[name] = ClipDataset(index, sampler, reader, augment=augment, **common)
+        datasets.setdefault("test", datasets["val"])
         self._datasets = datasets
         log.info(
-            "Argoverse 2 clips: %d train, %d val (%s, %s)",
+            "Argoverse 2 clips: %d train, %d val, %d test%s (%s, %s)",
             len(self._datasets["train"]),
             len(self._datasets["val"]),
+            len(self._datasets["test"]),
+            " (= val)" if self._datasets["test"] is self._datasets["val"] else "",
             self.root,
             self.camera,
         )
+
+    def has_test_split(self) -> bool:
+        """Whether the test stage has its own logs (a labelled ``test`` folder, or ``test_logs``), rather than
+        reporting the val split."""
+        return self.logs["test"] is not None or read_manifest(self.labels_dir / "test") is not None
+
+    def _split_details(self) -> list[str]:
+        return [str(self.root), self.camera]
 
     # ---------------------------------------------------------------------------------------- statistics
     def class_frequencies(self) -> dict[str, float]:

@@ -57,9 +57,7 @@ def resolve_classes(
     known = (*layout.static_classes, *layout.object_classes, OCCLUSION)
     unknown = [c for c in names if c not in known]
     if unknown or not names or len(set(names)) != len(names):
-        raise ConfigError(
-            f"{unknown or names} invalid (each once, from {', '.join(known)})", field="classes"
-        )
+        raise ConfigError(f"{unknown or names} invalid (each once, from {', '.join(known)})", field="classes")
     return (
         tuple(c for c in names if c in layout.static_classes),
         tuple(c for c in names if c in layout.object_classes),
@@ -161,7 +159,8 @@ class ClipDataModule(BEVDataModule, metaclass=ABCMeta):
 
     @abstractmethod
     def setup(self, stage: str | None = None) -> None:
-        """Index the frames and fill ``self._datasets`` (``train``, ``val``: :class:`ClipDataset`)."""
+        """Index the frames and fill ``self._datasets`` (``train``, ``val``, ``test``: :class:`ClipDataset`;
+        ``test`` may be the same object as ``val`` when the data has no separate test scenes)."""
 
     @abstractmethod
     def class_frequencies(self) -> dict[str, float]:
@@ -177,9 +176,30 @@ class ClipDataModule(BEVDataModule, metaclass=ABCMeta):
         return ColorJitter(b, c, s, hue, p=1.0, same_on_batch=True)
 
     # ------------------------------------------------------------------------------------------ loaders
-    def dataset(self, stage: Literal["train", "val"]) -> ClipDataset:
+    def dataset(self, stage: Literal["train", "val", "test"]) -> ClipDataset:
+        """The clips of a stage (``test`` is ``val`` where the data has no separate test scenes)."""
         self.setup()
+        if stage not in self._datasets:
+            raise ConfigError(f"no {stage!r} stage: the stages are {', '.join(self._datasets)}")
         return self._datasets[stage]
+
+    def stage_scenes(self, stage: str) -> list[str]:
+        """The scene (log) names of a stage, in the order its clips come."""
+        return list(self.dataset(stage).scenes)
+
+    def split_description(self, stage: str) -> str:
+        """``test (NuScenesDataModule, split=synthetic: 5 scenes)``; a test stage that is the val split says
+        ``test = val (...)``."""
+        scenes = self.stage_scenes(stage)
+        shared = stage == "test" and self.dataset("test") is self.dataset("val")
+        details = ", ".join([type(self).__name__, *self._split_details()])
+        name = "test = val" if shared else stage
+        return f"{name} ({details}: {len(scenes)} scene{'s' * (len(scenes) != 1)})"
+
+    def _split_details(self) -> list[str]:
+        """Words that identify the data of the splits (dataset version, split name), for
+        :meth:`split_description`."""
+        return []
 
     def _loader(self, stage: str, shuffle: bool) -> DataLoader:
         dataset = self.dataset(stage)
@@ -205,11 +225,12 @@ class ClipDataModule(BEVDataModule, metaclass=ABCMeta):
         return self._loader("val", shuffle=False)
 
     def test_dataloader(self) -> DataLoader:
-        """No public test labels (nuScenes, Argoverse 2): the test stage evaluates the val split."""
-        return self._loader("val", shuffle=False)
+        """The reported split (scene-disjoint from val where the data has test scenes, else val)."""
+        return self._loader("test", shuffle=False)
 
     def predict_dataloader(self) -> DataLoader:
-        return self._loader("val", shuffle=False)
+        """Predictions are made on the test split (as ``test_dataloader``)."""
+        return self._loader("test", shuffle=False)
 
     # --------------------------------------------------------------------------------------- statistics
     def stats_frequencies(self, labels: Path, scenes: Iterable[str], camera: str) -> dict[str, float]:

@@ -72,6 +72,19 @@ def index_scenes(nusc, camera: str, scenes: Sequence[str]) -> dict[str, list[Fra
     return out
 
 
+def hold_out(train: Sequence[str], count: int) -> tuple[list[str], list[str]]:
+    """``(kept, held)``: ``count`` of the ``train`` scene names, evenly spread over their sorted order, held
+    out (deterministic: the same names give the same split)."""
+    names = sorted(train)
+    if not 0 < count < len(names):
+        raise ConfigError(
+            f"must be between 1 and the number of training scenes - 1 ({len(names) - 1}), got {count}",
+            field="val_holdout",
+        )
+    held = {names[int((k + 0.5) * len(names) / count)] for k in range(count)}
+    return [n for n in train if n not in held], [n for n in names if n in held]
+
+
 NuScenesClips = ClipDataset
 """The clip dataset of nuScenes (the dataset-neutral :class:`~bevlab.data.clip_dataset.ClipDataset`)."""
 
@@ -87,10 +100,16 @@ class NuScenesDataModule(ClipDataModule):
         labels: label folder (``bevlab prepare nuscenes --out``, or a folder made by PON's generator); default
             ``<dataroot>-labels/<version>``.
         split: ``pon`` (PON's 698/148 scenes), ``official`` (nuscenes-devkit; mini_train/mini_val on
-            v1.0-mini), ``synthetic`` (``<dataroot>/<version>/bevlab_split.json``), or ``auto``: synthetic
-            when that file exists, else pon on v1.0-trainval, else official.
+            v1.0-mini), ``synthetic`` (``<dataroot>/<version>/bevlab_split.json``: scene-disjoint train, val
+            and test), or ``auto``: synthetic when that file exists, else pon on v1.0-trainval, else official.
+            ``pon`` and ``official`` have no test scenes of their own: their val scenes are the test stage
+            (what ``bevlab test`` reports) and, unless ``val_holdout`` is set, the val stage too.
         train_scenes: explicit training scene names (override the split's).
-        val_scenes: explicit validation scene names (override the split's).
+        val_scenes: explicit validation (checkpoint-selection) scene names (override the split's).
+        test_scenes: explicit test (reported) scene names (override the split's).
+        val_holdout: hold out this many training scenes, evenly spread over the sorted training list, as the
+            val stage (checkpoint selection); the split's own val scenes stay the test stage. The study
+            protocol on nuScenes (docs/data.md, "Splits"); 0: keep the split's val stage.
         camera: the camera of the clips.
         image_size: (H, W) the images are resized to (K scaled to match).
         train_num_frames: frames of a training clip (paper: 4).
@@ -121,6 +140,8 @@ class NuScenesDataModule(ClipDataModule):
         split: Literal["auto", "pon", "official", "synthetic"] = "auto",
         train_scenes: list[str] | None = None,
         val_scenes: list[str] | None = None,
+        test_scenes: list[str] | None = None,
+        val_holdout: int = 0,
         camera: str = "CAM_FRONT",
         image_size: tuple[int, int] = (112, 200),
         train_num_frames: int = 4,
@@ -160,9 +181,15 @@ class NuScenesDataModule(ClipDataModule):
             raise ConfigError(f"must be auto, pon, official or synthetic, got {split!r}", field="split")
         if label_format not in ("auto", "bevlab", "pon"):
             raise ConfigError(f"must be auto, bevlab or pon, got {label_format!r}", field="label_format")
-        for name, scenes in (("train_scenes", train_scenes), ("val_scenes", val_scenes)):
+        for name, scenes in (
+            ("train_scenes", train_scenes),
+            ("val_scenes", val_scenes),
+            ("test_scenes", test_scenes),
+        ):
             if scenes is not None and not scenes:
                 raise ConfigError("give at least one scene name (or leave it unset)", field=name)
+        if not isinstance(val_holdout, int) or val_holdout < 0:
+            raise ConfigError(f"must be an integer >= 0, got {val_holdout!r}", field="val_holdout")
         self.static_classes, self.object_classes, self.predict_occlusion = resolve_classes(classes)
         if label_format == "pon":
             LabelReader(
@@ -172,6 +199,7 @@ class NuScenesDataModule(ClipDataModule):
         self.dataroot, self.version, self.camera = Path(dataroot), version, camera
         self.labels_dir = Path(labels) if labels else default_labels(dataroot, version)
         self.split, self.train_scenes, self.val_scenes = split, train_scenes, val_scenes
+        self.test_scenes, self.val_holdout = test_scenes, val_holdout
         self.label_format = label_format
 
     # ------------------------------------------------------------------------------------------ data on disk
@@ -232,33 +260,44 @@ class NuScenesDataModule(ClipDataModule):
             self.grid,
         )
 
-    def split_scenes(self, available: Sequence[str] | None = None) -> dict[str, list[str]]:
-        """Train and val scene names of the configured split (restricted to ``available`` when given)."""
-        from bevlab.data.splits import SYNTHETIC_SPLIT_FILE, official_split, pon_split, synthetic_split
+    def resolved_split(self) -> str:
+        """The split ``auto`` stands for (``synthetic``, ``pon`` or ``official``), or the configured one."""
+        from bevlab.data.splits import SYNTHETIC_SPLIT_FILE
 
-        split = self.split
-        if split == "auto":
-            if (self.dataroot / self.version / SYNTHETIC_SPLIT_FILE).is_file():
-                split = "synthetic"
-            else:
-                split = "pon" if self.version == "v1.0-trainval" else "official"
+        if self.split != "auto":
+            return self.split
+        if (self.dataroot / self.version / SYNTHETIC_SPLIT_FILE).is_file():
+            return "synthetic"
+        return "pon" if self.version == "v1.0-trainval" else "official"
+
+    def split_scenes(self, available: Sequence[str] | None = None) -> dict[str, list[str]]:
+        """Train, val and test scene names of the configured split (restricted to ``available`` when given).
+
+        A split without test scenes (pon, official, a synthetic world made before generator version 2) reports
+        its val scenes (``val_scenes`` when given): ``test`` is ``val``. ``val_holdout`` then moves training
+        scenes into ``val``.
+        """
+        from bevlab.data.splits import official_split, pon_split, synthetic_split
+
+        split = self.resolved_split()
         scenes = {
             "pon": pon_split,
             "official": lambda: official_split(self.version),
             "synthetic": lambda: synthetic_split(self.dataroot, self.version),
         }[split]()
-        if self.train_scenes is not None:
-            scenes["train"] = list(self.train_scenes)
-        if self.val_scenes is not None:
-            scenes["val"] = list(self.val_scenes)
+        for stage in ("train", "val", "test"):
+            chosen = getattr(self, f"{stage}_scenes")
+            if chosen is not None:
+                scenes[stage] = list(chosen)
+            elif stage == "test":
+                scenes.setdefault("test", list(scenes["val"]))
         if available is not None:
             present = set(available)
             for stage, names in scenes.items():
-                option = (
-                    f"{stage}_scenes" if getattr(self, f"{stage}_scenes") is not None else f"split={split}"
-                )
+                given = getattr(self, f"{stage}_scenes") is not None
+                option = f"{stage}_scenes" if given else f"split={split}"
                 missing = [n for n in names if n not in present]
-                if missing and option.endswith("_scenes"):
+                if missing and given:
                     raise ConfigError(
                         f"{option}: {', '.join(missing[:5])} not in {self.dataroot}/{self.version}"
                     )
@@ -267,7 +306,13 @@ class NuScenesDataModule(ClipDataModule):
                     raise ConfigError(
                         f"{option}: none of its {stage} scenes are in {self.dataroot}/{self.version}"
                     )
+        if self.val_holdout:
+            scenes["train"], scenes["val"] = hold_out(scenes["train"], self.val_holdout)
         return scenes
+
+    def _split_details(self) -> list[str]:
+        details = [self.version, f"split={self.resolved_split()}"]
+        return details + ([f"val_holdout={self.val_holdout}"] if self.val_holdout else [])
 
     # ------------------------------------------------------------------------------------------- datasets
     def setup(self, stage: str | None = None) -> None:
@@ -281,7 +326,7 @@ class NuScenesDataModule(ClipDataModule):
         if self.camera not in {s["channel"] for s in nusc.sensor}:
             raise ConfigError(f"camera {self.camera!r} is not a sensor of {self.dataroot}/{self.version}")
         scenes = self.split_scenes([s["name"] for s in nusc.scene])
-        index = index_scenes(nusc, self.camera, sorted(set(scenes["train"]) | set(scenes["val"])))
+        index = index_scenes(nusc, self.camera, sorted(set().union(*scenes.values())))
         missing = [r.token for recs in index.values() for r in recs if not reader.path(r.token).is_file()]
         if missing:
             raise DataError(
@@ -304,10 +349,17 @@ class NuScenesDataModule(ClipDataModule):
             ),
             "val": ClipDataset({n: index[n] for n in scenes["val"]}, self.eval_clips, **common),
         }
+        self._datasets["test"] = (
+            self._datasets["val"]
+            if scenes["test"] == scenes["val"]
+            else ClipDataset({n: index[n] for n in scenes["test"]}, self.eval_clips, **common)
+        )
         log.info(
-            "nuScenes clips: %d train, %d val (%s, %s, labels %s)",
+            "nuScenes clips: %d train, %d val, %d test%s (%s, %s, labels %s)",
             len(self._datasets["train"]),
             len(self._datasets["val"]),
+            len(self._datasets["test"]),
+            " (= val)" if self._datasets["test"] is self._datasets["val"] else "",
             self.version,
             self.camera,
             reader.fmt,

@@ -372,11 +372,12 @@ class WarpedWorldDataset(Dataset):
 
 
 class WarpedWorldDataModule(BEVDataModule):
-    """A tiny learnable :class:`~bevlab.data.BEVDataModule` (see the module docstring); test = val.
+    """A tiny learnable :class:`~bevlab.data.BEVDataModule` (see the module docstring).
 
     Args:
-        train_clips / val_clips: number of clips (val clips are other worlds than the training ones unless
-            ``val_on_train``, which evaluates on the training clips: for overfit tests).
+        train_clips / val_clips / test_clips: number of clips of each stage (``test_clips`` None: as many as
+            ``val_clips``); each clip is its own world ("scene"), and the stages' worlds are disjoint unless
+            ``val_on_train``, which evaluates (val and test) on the training clips: for overfit tests.
         frames / ref_index: clip length and reference frame; frame_gap_m: ego travel between frames (metres).
         image_size: ``(H, W)`` of the rendered images; grid: the target BEV grid.
         static_classes / object_classes / predict_occlusion: the class layout (the occlusion map is empty).
@@ -386,6 +387,7 @@ class WarpedWorldDataModule(BEVDataModule):
         self,
         train_clips: int = 16,
         val_clips: int = 4,
+        test_clips: int | None = None,
         frames: int = 3,
         ref_index: int = 1,
         frame_gap_m: float = 4.0,
@@ -408,6 +410,7 @@ class WarpedWorldDataModule(BEVDataModule):
         self.predict_occlusion = predict_occlusion
         self.image_label_stride = image_label_stride
         self.train_clips, self.val_clips, self.batch_size = train_clips, val_clips, batch_size
+        self.test_clips = val_clips if test_clips is None else test_clips
         self.val_on_train = val_on_train
         self._datasets: dict[str, WarpedWorldDataset] = {}
         self.clip_kwargs = dict(
@@ -423,15 +426,20 @@ class WarpedWorldDataModule(BEVDataModule):
             seed=seed,
         )
 
+    _FIRST = {"train": (0, "train_clips"), "val": (1_000_000, "val_clips"), "test": (2_000_000, "test_clips")}
+    """First world index and size option of each stage."""
+
     def _dataset(self, split: str) -> WarpedWorldDataset:
         split = "train" if self.val_on_train else split
         if split not in self._datasets:
-            self._datasets[split] = (
-                WarpedWorldDataset(self.train_clips, 0, **self.clip_kwargs)
-                if split == "train"
-                else WarpedWorldDataset(self.val_clips, 1_000_000, **self.clip_kwargs)
-            )
+            first, count = self._FIRST[split]
+            self._datasets[split] = WarpedWorldDataset(getattr(self, count), first, **self.clip_kwargs)
         return self._datasets[split]
+
+    def stage_scenes(self, stage: str) -> list[str]:
+        """One "scene" per clip: ``world<k>``, the world index of the clip."""
+        ds = self._dataset(stage)
+        return [f"world{ds.first + i}" for i in range(len(ds))]
 
     def train_dataloader(self) -> DataLoader:
         return DataLoader(
@@ -445,10 +453,10 @@ class WarpedWorldDataModule(BEVDataModule):
         return DataLoader(self._dataset("val"), batch_size=self.batch_size)
 
     def test_dataloader(self) -> DataLoader:
-        return self.val_dataloader()
+        return DataLoader(self._dataset("test"), batch_size=self.batch_size)
 
     def predict_dataloader(self) -> DataLoader:
-        return self.val_dataloader()
+        return self.test_dataloader()
 
     def class_frequencies(self) -> dict[str, float]:
         """Positive fraction of every class on the visible cells of (up to 8) training clips."""

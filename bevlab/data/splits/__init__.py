@@ -7,7 +7,8 @@ from importlib import resources
 from pathlib import Path
 
 SYNTHETIC_SPLIT_FILE = "bevlab_split.json"
-"""Written by the synthetic generator into ``<dataroot>/<version>/``: ``{"train": [...], "val": [...]}``."""
+"""Written by the synthetic generator into ``<dataroot>/<version>/``: ``{"train": [...], "val": [...],
+"test": [...]}`` (scene-disjoint; worlds made before generator version 2 have no ``test``)."""
 
 
 def _lines(name: str) -> list[str]:
@@ -31,14 +32,15 @@ def official_split(version: str) -> dict[str, list[str]]:
 
 
 def synthetic_split(dataroot: str | Path, version: str) -> dict[str, list[str]]:
-    """The split file the synthetic generator wrote (``<dataroot>/<version>/bevlab_split.json``)."""
+    """The split file the synthetic generator wrote (``<dataroot>/<version>/bevlab_split.json``): ``train``,
+    ``val`` and, when the world has one, ``test``."""
     path = Path(dataroot) / version / SYNTHETIC_SPLIT_FILE
     if not path.is_file():
         raise ValueError(f"split 'synthetic': no split file {path} (made by 'bevlab synth')")
     data = json.loads(path.read_text())
     if not isinstance(data, dict) or not {"train", "val"} <= set(data):
-        raise ValueError(f"split file {path} must hold {{'train': [...], 'val': [...]}}")
-    return {"train": list(data["train"]), "val": list(data["val"])}
+        raise ValueError(f"split file {path} must hold {{'train': [...], 'val': [...], 'test': [...]}}")
+    return {k: list(data[k]) for k in ("train", "val", "test") if data.get(k)}
 
 
 __all__ = ["SYNTHETIC_SPLIT_FILE", "official_split", "pon_split", "synthetic_split"]

@@ -19,8 +19,9 @@ from bevlab.data.synth.presets import SynthParams, resolve_params
 from bevlab.data.synth.world import World
 from bevlab.errors import BEVLabError
 
-GENERATOR_VERSION = "1"
-"""Bumped whenever the same arguments would produce different files."""
+GENERATOR_VERSION = "2"
+"""Bumped whenever the same arguments would produce different files (2: scene-disjoint train / val / test
+splits)."""
 MANIFEST = "bevlab_synth.json"
 STATE = ".bevlab_synth"
 FORMATS = ("nuscenes", "av2")
@@ -134,7 +135,8 @@ def generate(
 
     Args:
         out: output folder (created; must be empty, new, or a previous run with the same arguments).
-        fmt: ``"nuscenes"`` (a nuScenes dataroot with ``<version>/``) or ``"av2"`` (``train/`` and ``val/``).
+        fmt: ``"nuscenes"`` (a nuScenes dataroot with ``<version>/``) or ``"av2"`` (``train/``, ``val/``,
+            ``test/``).
         preset: ``tiny``, ``small`` or ``benchmark`` (see ``bevlab.data.synth.presets``).
         scenes, samples_per_scene, image_size: override the preset (``image_size`` is ``(H, W)`` of the camera
             of the chosen format).
@@ -197,7 +199,7 @@ def generate(
         from bevlab.data.synth.nuscenes_writer import write_tables
 
         write_tables(out, version, world, ordered)
-        split = {s: [p.name for p in world.scenes if p.split == s] for s in ("train", "val")}
+        split = {s: [p.name for p in world.scenes if p.split == s] for s in ("train", "val", "test")}
         write_json(out / version / "bevlab_split.json", split, indent=2)
     write_json(
         out / MANIFEST,

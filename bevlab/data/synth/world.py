@@ -41,15 +41,25 @@ class ScenePlan:
     name: str
     location: str
     split: str
-    """``train`` or ``val``."""
+    """``train``, ``val`` or ``test`` (scene-disjoint, see :func:`scene_splits`)."""
 
 
-def val_indices(n: int) -> set[int]:
-    """About 20 % of ``n`` scenes, spread evenly (so over all locations); none when ``n == 1``."""
+def scene_splits(n: int) -> list[str]:
+    """The split of each of ``n`` scenes: about 20 % held out, spread evenly (so over all locations), and the
+    held-out scenes alternate between ``val`` (checkpoint selection) and ``test`` (reported figures).
+
+    At least one val and one test scene from 4 scenes on; 2-3 scenes hold out one val scene only (its data
+    modules then report on val, and say so); 1 scene is ``train``.
+    """
     if n < 2:
-        return set()
-    n_val = max(1, int(round(n / 5)))
-    return {int((k + 0.5) * n / n_val) for k in range(n_val)}
+        return ["train"] * n
+    held = max(1, int(round(n / 5)))
+    if n >= 4:
+        held = max(2, held)
+    splits = ["train"] * n
+    for k in range(held):
+        splits[int((k + 0.5) * n / held)] = "val" if k % 2 == 0 else "test"
+    return splits
 
 
 @dataclass
@@ -125,15 +135,9 @@ class World:
     def __init__(self, params: SynthParams, seed: int = 0):
         self.params = params
         self.seed = int(seed)
-        val = val_indices(params.scenes)
         self.scenes = [
-            ScenePlan(
-                i,
-                f"scene-{FIRST_SCENE_NUMBER + i:04d}",
-                LOCATIONS[i % len(LOCATIONS)],
-                "val" if i in val else "train",
-            )
-            for i in range(params.scenes)
+            ScenePlan(i, f"scene-{FIRST_SCENE_NUMBER + i:04d}", LOCATIONS[i % len(LOCATIONS)], split)
+            for i, split in enumerate(scene_splits(params.scenes))
         ]
         self._locations: dict[str, Location] = {}
         self._materials: tuple[str, MaterialMap] | None = None

@@ -37,12 +37,16 @@ def main(argv: list[str]) -> int:
     options = {}
     i = 0
     while i < len(args):
-        key, value = args[i], args[i + 1]
+        if "=" in args[i]:  # --option=value (e.g. --trainer.callbacks+={...})
+            key, value = args[i].split("=", 1)
+            i += 1
+        else:
+            key, value = args[i], args[i + 1]
+            i += 2
         if key == "--config":
             config = merge(config, yaml.safe_load(Path(value).read_text()) or {})
         else:
             options[key] = value
-        i += 2
     if config.get("fail"):
         print("Traceback (most recent call last):\nValueError: this run is broken on purpose")
         return 1

@@ -85,7 +85,9 @@ def test_tables_are_linked_like_nuscenes(nusc, synth_nuscenes, nuscenes_world):
         cv2.imread(str(synth_nuscenes / sd["filename"])).shape[:2] == (sd["height"], sd["width"]) == (96, 176)
     )
     split = json.loads((synth_nuscenes / "v1.0-synth" / "bevlab_split.json").read_text())
-    assert sorted(split["train"] + split["val"]) == sorted(s["name"] for s in nusc.scene) and split["val"]
+    # scene-disjoint train / val / test covering every scene
+    assert sorted(split["train"] + split["val"] + split["test"]) == sorted(s["name"] for s in nusc.scene)
+    assert split["val"] and split["test"] and not set(split["val"]) & set(split["test"])
     assert not set(split["train"]) & set(split["val"])
 
 
