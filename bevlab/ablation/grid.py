@@ -45,7 +45,7 @@ import yaml
 Overlay = Path | dict
 """A config file or an inline config fragment."""
 
-COMPONENTS = ("Image", "BEV", "Temp", "Post", "Backbone")
+COMPONENTS = ("Image", "BEV", "Temp", "Post", "Backbone", "BEV loss")
 """Component columns results.md can show (read from each run's saved config)."""
 
 _GRID_KEYS = {"title", "base", "setup", "seeds", "rows", "axes", "test", "sweeps", "table", "selection"}

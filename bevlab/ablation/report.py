@@ -80,14 +80,17 @@ def backbone_label(spec: Any) -> str:
 
 def components(config: dict) -> dict[str, Any]:
     """The components of a run from its saved ``config.yaml`` (as a dict): Image, BEV, Temp, Post (bools),
-    Backbone (label) and the settings a reader of the table needs."""
+    Backbone (label), BEV loss (whether a BEV-space loss trains the network: not in the paper's Img rows) and
+    the settings a reader of the table needs."""
     model = (config.get("model") or {}).get("init_args") or {}
     data = (config.get("data") or {}).get("init_args") or {}
     aggregator = _class(model.get("aggregator")) or "bevlab.models.MaskedMax"
     image = model.get("image_branch", "default") is not None
+    bev = model.get("bev_decoder", "default") is not None
     return {
         "Image": image,
-        "BEV": model.get("bev_decoder", "default") is not None,
+        "BEV": bev,
+        "BEV loss": bev or bool(model.get("supervise_warped_image", False)),
         "Temp": not _reference_only(aggregator),
         "Post": bool(model.get("post_mean", False)),
         "Backbone": backbone_label(model.get("backbone")),

@@ -8,6 +8,7 @@ base: [../paper_static.yaml, setting/static.yaml]
 seeds: [0]
 rows:
   - {name: Img, overlays: [components/img.yaml]}
+  - {name: Img (BEV-supervised), overlays: [components/img_bev_supervised.yaml]}
   - {name: BEV, overlays: [components/bev.yaml]}
   - {name: Img+Temp, overlays: [components/img_temp.yaml]}
   - {name: Img+BEV, overlays: [components/img_bev.yaml]}
@@ -18,4 +19,4 @@ rows:
       - components/img_bev_temp_resnet.yaml
       - {model: {init_args: {backbone: {init_args: {weights: ResNet50_Weights.IMAGENET1K_V2}}}}}
 sweeps: {file: sweeps/temporal.yaml, rows: [Img+BEV+Temp]}
-table: {columns: [Image, BEV, Temp, Backbone]}
+table: {columns: [Image, BEV, Temp, BEV loss, Backbone]}

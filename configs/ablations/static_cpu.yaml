@@ -13,6 +13,7 @@ base: [../base.yaml, ../model/light.yaml, cpu/data.yaml, cpu/train.yaml, setting
 seeds: [0, 1, 2]
 rows:
   - {name: Img, overlays: [components/img.yaml]}
+  - {name: Img (BEV-supervised), overlays: [components/img_bev_supervised.yaml]}
   - {name: BEV, overlays: [components/bev.yaml]}
   - {name: Img+Temp, overlays: [components/img_temp.yaml]}
   - {name: Img+BEV, overlays: [components/img_bev.yaml]}
@@ -20,4 +21,4 @@ rows:
   - {name: Img+BEV+Temp, overlays: [components/img_bev_temp.yaml]}
   - {name: Img+BEV+Temp (ResNet-50), overlays: [components/img_bev_temp.yaml, cpu/resnet50.yaml]}
 sweeps: {file: sweeps/temporal.yaml, rows: [Img+BEV+Temp]}
-table: {columns: [Image, BEV, Temp, Backbone]}
+table: {columns: [Image, BEV, Temp, BEV loss, Backbone]}

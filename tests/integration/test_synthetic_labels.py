@@ -132,7 +132,9 @@ def test_prepare_and_data_module_end_to_end(synthetic):
 
     data, labels, world = synthetic
     dm = NuScenesDataModule(str(data), "v1.0-synth", labels=str(labels), image_size=(48, 88), batch_size=2)
-    assert dm.split_scenes() == {"train": ["scene-5000"], "val": ["scene-5001"]}
+    # 2 scenes: one train, one val; no separate test scene, so the test stage reports val (and says so)
+    assert dm.split_scenes() == {"train": ["scene-5000"], "val": ["scene-5001"], "test": ["scene-5001"]}
+    assert dm.split_description("test").startswith("test = val (NuScenesDataModule")
     batch = next(iter(dm.train_dataloader()))
     assert batch["labels"].shape == (2, 7, 196, 200) and batch["image_labels"].shape == (2, 4, 7, 12, 22)
     assert batch["labels"][:, 0].any() and batch["visible"].any()

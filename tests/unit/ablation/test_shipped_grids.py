@@ -16,6 +16,7 @@ SHIPPED = sorted(p.name for p in GRIDS.glob("*.yaml"))
 
 EXPECTED = {  # row name -> (Image, BEV, Temp, Post)
     "Img": (True, False, False, False),
+    "Img (BEV-supervised)": (True, False, False, False),
     "BEV": (False, True, False, False),
     "Img+Temp": (True, False, True, False),
     "Img+BEV": (True, True, False, False),
@@ -42,6 +43,8 @@ def test_rows_switch_the_components_their_names_say(name, tmp_path):
             merged = deep_merge(merged, run.inline.get(path) or yaml.safe_load(Path(path).read_text()) or {})
         c = components(merged)
         assert (c["Image"], c["BEV"], c["Temp"], c["Post"]) == EXPECTED[run.row.name], (name, run.row.name)
+        # the paper's Img rows get no BEV-space loss; the BEV-supervised variant and BEV-decoder rows do
+        assert c["BEV loss"] == (c["BEV"] or "BEV-supervised" in run.row.name), (name, run.row.name)
         backbone = c["Backbone"]
         if "ResNet-50" in run.row.name:
             assert backbone.startswith("resnet50")
