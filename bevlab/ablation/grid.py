@@ -26,6 +26,9 @@ A grid is a YAML file (see docs/ablation.md)::
     table: {columns: [Image, BEV, Temp, Backbone]}   # component columns of results.md
     selection: best                                  # best (on val, which must share no scene with test)
                                                      # or last: the checkpoint that test evaluates
+    orderings:                                       # the orderings a paper claims, with verdicts (optional;
+      metric: 7-Mean                                 # bevlab.ablation.orderings)
+      claims: [{claim: BEV matters, better: BEV, worse: Img}]
 
 An overlay is a config file (a path) or an inline config fragment (a mapping, nested like a config file).
 Sweeps change only the options of ``bevlab test`` on a trained run: nothing is retrained per point.
@@ -42,13 +45,17 @@ from typing import Any
 
 import yaml
 
+from bevlab.ablation.orderings import Claim, OrderingError, parse_claims, split_side
+
 Overlay = Path | dict
 """A config file or an inline config fragment."""
 
 COMPONENTS = ("Image", "BEV", "Temp", "Post", "Backbone", "BEV loss")
 """Component columns results.md can show (read from each run's saved config)."""
 
-_GRID_KEYS = {"title", "base", "setup", "seeds", "rows", "axes", "test", "sweeps", "table", "selection"}
+_GRID_KEYS = {
+    "title", "base", "setup", "seeds", "rows", "axes", "test", "sweeps", "table", "selection", "orderings"
+}  # fmt: skip
 SELECTIONS = ("best", "last")
 """How a run's tested checkpoint is chosen: ModelCheckpoint's best on the val stage, or the last one."""
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9+_.,= ()-]*$")
@@ -109,6 +116,8 @@ class Grid:
     columns: tuple[str, ...] = COMPONENTS
     selection: str = "best"
     """``best`` (on val: the val and test stages must share no scene) or ``last``."""
+    orderings: tuple[Claim, ...] = ()
+    """The orderings the grid's paper claims (:mod:`bevlab.ablation.orderings`)."""
 
     def row(self, name: str) -> Row:
         for r in self.rows:
@@ -191,6 +200,17 @@ def load_grid(path: str | Path) -> Grid:
     selection = raw.get("selection", "best")
     if selection not in SELECTIONS:
         raise GridError(f"grid {path}: selection must be one of {list(SELECTIONS)}, got {selection!r}")
+    try:
+        orderings = parse_claims(raw.get("orderings"), f"grid {path}")
+        for claim in orderings:
+            for side in (claim.better, *claim.worse):
+                row, sweep, _ = split_side(side)
+                if row not in names:
+                    raise OrderingError(f"grid {path}: ordering {claim.claim!r}: no row {row!r}")
+                if sweep is not None and sweep not in sweep_names:
+                    raise OrderingError(f"grid {path}: ordering {claim.claim!r}: no sweep {sweep!r}")
+    except OrderingError as err:
+        raise GridError(str(err)) from err
     return Grid(
         path=path,
         title=str(raw.get("title") or path.stem),
@@ -202,6 +222,7 @@ def load_grid(path: str | Path) -> Grid:
         sweeps=sweeps,
         columns=columns,
         selection=selection,
+        orderings=orderings,
     )
 
 

@@ -1,5 +1,6 @@
 """The grid's results: ``results.csv`` (one row per run), ``sweeps.csv`` (one row per run and sweep point),
-``results.md`` (tables laid out like the paper's) and ``sweeps.png`` (IoU against each sweep axis).
+``results.md`` (tables laid out like the paper's, and the verdicts of the claimed orderings),
+``orderings.csv`` and ``sweeps.png`` (IoU against each sweep axis).
 
 What ran is read from each run's SAVED config (``config.yaml`` written by ``bevlab fit``), never from the grid
 file; the numbers are the ``results.json`` files ``bevlab test --results`` wrote (the task's IoU metrics).
@@ -18,6 +19,7 @@ from typing import Any
 import yaml
 
 from bevlab.ablation.grid import Grid
+from bevlab.ablation.orderings import evaluate, orderings_records, orderings_table
 from bevlab.ablation.plan import MAIN_EVAL, Run, read_status
 from bevlab.ablation.selection import describe_selection, read_selection
 from bevlab.metrics import MEAN_GROUPS, read_results
@@ -356,6 +358,18 @@ def write_markdown(
             ]
         if plot is not None:
             lines += [f"![sweeps]({plot.name})", ""]
+    if grid.orderings:
+        lines += [
+            "## Orderings the paper claims",
+            "",
+            "Paired differences over the seeds both sides share (points of IoU, mean ± sample std); "
+            "verdict: holds / reversed when the 95 % confidence interval of the mean difference (Student's "
+            "t) excludes 0, else not resolved (docs/ablation.md, Orderings). orderings.csv has every "
+            "seed's difference.",
+            "",
+            orderings_table(evaluate(grid.orderings, records, sweep_records)),
+            "",
+        ]
     lines += [
         "## Runs",
         "",
@@ -394,5 +408,8 @@ def write_report(out: Path, grid: Grid, runs: Sequence[Run], command: str) -> di
         plot = plot_sweeps(out / "sweeps.png", grid, sweep_records, primary_metric(done or sweep_records))
         if plot is not None:
             files["sweeps.png"] = plot
+    if grid.orderings:
+        rows = orderings_records(evaluate(grid.orderings, records, sweep_records))
+        files["orderings.csv"] = write_csv(out / "orderings.csv", rows)
     files["results.md"] = write_markdown(out / "results.md", grid, records, sweep_records, command, plot)
     return files

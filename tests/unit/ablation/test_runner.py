@@ -48,6 +48,13 @@ def grid(tmp_path, monkeypatch):
                 "values": [0.0, 0.1],
             }
         ],
+        "orderings": {
+            "metric": "7-Mean",
+            "claims": [
+                {"claim": "High beats Low", "better": "High", "worse": "Low"},
+                {"claim": "noise helps", "better": "High @ noise=0.1", "worse": "High @ noise=0"},
+            ],
+        },
     }
     path = tmp_path / "grid.yaml"
     path.write_text(yaml.safe_dump(grid, sort_keys=False))
@@ -108,6 +115,11 @@ def test_a_grid_runs_records_failures_and_writes_the_report(grid, tmp_path):
     assert "# Fake ablation" in md and "| Low |" in md and "| **50.0 ± 0.0** |" in md  # best in bold
     assert "Broken (0 of 2 seeds)" in md and "this run is broken on purpose" in md
     assert (out / "sweeps.png").stat().st_size > 0 and "![sweeps](sweeps.png)" in md
+    # the claimed orderings: paired over seeds 0 and 1 (+25 and +10 points, no spread: both hold)
+    assert "| High beats Low | High − Low | 7-Mean | +25.0 ± 0.0 | 2 | holds |" in md
+    assert "| noise helps | High @ noise=0.1 − High @ noise=0 | 7-Mean | +10.0 ± 0.0 | 2 | holds |" in md
+    verdicts = list(csv.DictReader(open(out / "orderings.csv")))
+    assert [r["verdict"] for r in verdicts] == ["holds", "holds"]
 
 
 def test_resume_keeps_finished_work_and_reruns_failures(grid, tmp_path):
