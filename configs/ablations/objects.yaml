@@ -13,3 +13,13 @@ rows:
   - {name: BEV+Img+Post, overlays: [components/post_mean.yaml]}
   - {name: BEV+Img+Temp, overlays: [components/img_bev_temp.yaml]}
 table: {columns: [BEV, Image, Temp, Post]}
+orderings:  # the orderings the paper claims (Tab. 4), each with a verdict over the seeds
+  metric: 14-Mean
+  claims:
+    - {claim: the image branch is crucial for objects, better: BEV+Img, worse: BEV}
+    - {claim: the image branch is crucial for objects (car), better: BEV+Img, worse: BEV, metric: iou/car}
+    - {claim: temporal aggregation helps, better: BEV+Temp, worse: BEV}
+    - {claim: in-network aggregation beats post-processing, better: BEV+Img+Temp, worse: BEV+Img+Post}
+    - claim: the full method is best
+      better: BEV+Img+Temp
+      worse: [BEV, BEV+Temp, BEV+Img, BEV+Img+Post]

@@ -20,3 +20,15 @@ rows:
       - {model: {init_args: {backbone: {init_args: {weights: ResNet50_Weights.IMAGENET1K_V2}}}}}
 sweeps: {file: sweeps/temporal.yaml, rows: [Img+BEV+Temp]}
 table: {columns: [Image, BEV, Temp, BEV loss, Backbone]}
+orderings:  # the orderings the paper claims (Tab. 3, Fig. ablation), each with a verdict over the seeds
+  metric: 7-Mean
+  claims:
+    - {claim: BEV processing matters most, better: BEV, worse: Img}
+    - {claim: BEV processing on top of the image branch, better: Img+BEV, worse: Img}
+    - {claim: temporal aggregation helps (BEV), better: BEV+Temp, worse: BEV}
+    - {claim: temporal aggregation helps (Img), better: Img+Temp, worse: Img}
+    - {claim: temporal aggregation helps (Img+BEV), better: Img+BEV+Temp, worse: Img+BEV}
+    - claim: the full method is best
+      better: Img+BEV+Temp
+      worse: [Img, Img+Temp, BEV, Img+BEV, BEV+Temp]
+    - {claim: more frames help, better: "Img+BEV+Temp @ frames=5", worse: "Img+BEV+Temp @ frames=1"}
