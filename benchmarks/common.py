@@ -73,7 +73,6 @@ def build_task(
         "static_classes": static,
         "object_classes": [n for n in names if n not in static and n != OCCLUSION],
         "grid": grid.to_dict(),
-        "val_images": 0,
     }
     return instantiate_module(BEVSegmentationTask, config)
 

@@ -19,6 +19,15 @@ trainer:
         save_last: true
         filename: "epoch{epoch:03d}-miou{val/iou_mean:.4f}"
         auto_insert_metric_name: false
+    # bevlab's reporting (bevlab.callbacks): the IoU table after every validation/test, drawings of the first
+    # validation samples (to TensorBoard, W&B or MLflow, else PNGs in the run folder), the count of skipped
+    # bad samples, and a notice when training stops before its planned steps (e.g. max_time)
+    - class_path: bevlab.callbacks.IoUTable
+    - class_path: bevlab.callbacks.ValidationPictures
+      init_args:
+        count: 4
+    - class_path: bevlab.callbacks.SkippedSamples
+    - class_path: bevlab.callbacks.StoppedEarlyNotice
 model:
   class_path: bevlab.tasks.BEVSegmentationTask
   init_args:

@@ -26,10 +26,19 @@ trainer:
         filename: "epoch{epoch:03d}-miou{val/iou_mean:.4f}"
         auto_insert_metric_name: false
     - class_path: lightning.pytorch.callbacks.LearningRateMonitor
+    # bevlab's reporting (bevlab.callbacks): the IoU table after every validation/test, drawings of the first
+    # validation samples (to TensorBoard, W&B or MLflow, else PNGs in the run folder), the count of skipped
+    # bad samples, and a notice when training stops before its planned steps (e.g. max_time)
+    - class_path: bevlab.callbacks.IoUTable
+    - class_path: bevlab.callbacks.ValidationPictures
+      init_args:
+        count: 4
+    - class_path: bevlab.callbacks.SkippedSamples
+    - class_path: bevlab.callbacks.StoppedEarlyNotice
 data:
   class_path: bevlab.data.nuscenes.NuScenesDataModule
   init_args:
-    dataroot: data/nuscenes        # your nuScenes root (override on the command line)
+    dataroot: nuscenes             # your nuScenes root: in the data home, or an absolute path (override it)
     version: v1.0-trainval
     split: pon
     image_size: [448, 800]

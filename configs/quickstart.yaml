@@ -1,8 +1,10 @@
 # Quickstart: the full method (image branch + temporal aggregation + BEV decoder) at a light CPU size, trained on
-# the built-in synthetic world (generated with its labels into data/synthetic on first use).
+# the built-in synthetic world (generated with its labels into `synthetic` of the data home on first use:
+# $BEVLAB_DATA, default ~/.cache/bevlab; docs/data.md).
 #   bevlab fit --config configs/quickstart.yaml
 # Trains in under 10 minutes on 2 CPU cores (first use included) and prints the per-class IoU table (visible and
-# FOV settings) after every validation. Drawings of validation samples go to runs/quickstart/ (TensorBoard).
+# FOV settings) after every validation. Metrics and drawings of validation samples go to runs/quickstart/
+# (TensorBoard: `tensorboard --logdir runs`; --config configs/trainer/csv_logger.yaml for CSV files instead).
 seed_everything: 0
 trainer:
   max_epochs: 6
@@ -22,10 +24,19 @@ trainer:
         save_last: true
         filename: "epoch{epoch:03d}-miou{val/iou_mean:.4f}"
         auto_insert_metric_name: false
+    # bevlab's reporting (bevlab.callbacks): the IoU table after every validation/test, drawings of the first
+    # validation samples (to TensorBoard, W&B or MLflow, else PNGs in the run folder), the count of skipped
+    # bad samples, and a notice when training stops before its planned steps (e.g. max_time)
+    - class_path: bevlab.callbacks.IoUTable
+    - class_path: bevlab.callbacks.ValidationPictures
+      init_args:
+        count: 4
+    - class_path: bevlab.callbacks.SkippedSamples
+    - class_path: bevlab.callbacks.StoppedEarlyNotice
 data:
   class_path: bevlab.data.nuscenes.NuScenesDataModule
   init_args:
-    dataroot: data/synthetic      # the built-in synthetic world (made on first use)
+    dataroot: synthetic           # the built-in synthetic world, in the data home (made on first use)
     version: v1.0-synth
     image_size: [96, 176]
     train_num_frames: 3
@@ -58,7 +69,6 @@ model:
         channels: 64
         blocks: 2
         up_channels: 32
-    val_images: 4
     optimizer:
       class_path: torch.optim.Adam
       init_args:

@@ -6,12 +6,13 @@ import logging
 import os
 import sys
 import traceback
+import weakref
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import lightning as L
-from lightning.pytorch.cli import LightningArgumentParser, LightningCLI
+from lightning.pytorch.cli import LightningArgumentParser, LightningCLI, SaveConfigCallback
 
 from bevlab.cli.class_paths import find_unresolved, format_unresolved
 from bevlab.data.base import BEVDataModule
@@ -26,7 +27,9 @@ DATA_LINKS: dict[str, str] = {
     "grid": "model.init_args.grid",
     "class_frequencies": "model.init_args.class_frequencies",
 }
-"""Data-module attributes linked into the model's init args when the data module is instantiated."""
+"""Data-module attributes linked into the model's init args when the data module is instantiated (a method,
+such as ``class_frequencies()``, reads the data: the CLI runs ``prepare_data()`` before, see
+:func:`prepare_once`)."""
 
 
 def _plain(value: Any) -> Any:
@@ -40,10 +43,32 @@ def _plain(value: Any) -> Any:
     return value
 
 
+def prepare_once(data: L.LightningDataModule) -> None:
+    """``data.prepare_data()``, once per data module, on the local rank 0 (the process that the trainer would
+    call it on, once per node).
+
+    The model needs statistics of the data (``class_frequencies``) when it is built, before ``trainer.fit``
+    calls ``prepare_data``; so the CLI prepares the data (e.g. generates the built-in synthetic world) as
+    the first use of the data module, and ``setup`` / the statistics only read what exists. Processes of
+    other local ranks read what rank 0 made: the trainer's own DDP launcher starts them only after this
+    process has built the model; under ``torchrun`` or ``srun``, where all start at once, make the data
+    first (docs/data.md).
+    """
+    if data in _PREPARED:
+        return
+    if int(os.environ.get("LOCAL_RANK", os.environ.get("SLURM_LOCALID", "0")) or 0) == 0:
+        data.prepare_data()
+    _PREPARED.add(data)
+
+
+_PREPARED: weakref.WeakSet = weakref.WeakSet()
+
+
 def _data_attribute(name: str):
     def get(data: BEVDataModule) -> Any:
         value = getattr(data, name, None)
-        if callable(value):  # e.g. class_frequencies() reads a statistics file
+        if callable(value):  # e.g. class_frequencies() reads a statistics file: the data must exist
+            prepare_once(data)
             value = value()
         return _plain(value)
 
@@ -78,6 +103,19 @@ class BEVLabArgumentParser(LightningArgumentParser):
         super().error(message, ex)
 
 
+class BEVLabSaveConfig(SaveConfigCallback):
+    """LightningCLI's ``config.yaml`` in the run's folder, but none from ``validate``/``test``/``predict``
+    when the run has no folder of its own (no logger and no ``--trainer.default_root_dir``: it would land
+    in the working directory)."""
+
+    def setup(self, trainer: L.Trainer, pl_module: L.LightningModule, stage: str) -> None:
+        from bevlab.callbacks import run_folder
+
+        if stage != "fit" and run_folder(trainer) is None:
+            return
+        super().setup(trainer, pl_module, stage)
+
+
 class BEVLabCLI(LightningCLI):
     """LightningCLI in subclass mode for models and data modules.
 
@@ -104,6 +142,40 @@ class BEVLabCLI(LightningCLI):
             help="validate/test: write the IoU results (per class and means, visible and FOV settings) to "
             "this JSON file (layout: bevlab.metrics.results)",
         )
+
+    def _prepare_subcommand_parser(
+        self, klass: type, subcommand: str, **kwargs: Any
+    ) -> LightningArgumentParser:
+        """Lightning's subcommand parser; ``validate``/``test`` default to ``--verbose false``: the console
+        gets one IoU table, bevlab's (``IoUTable``), not also Lightning's list of the same metrics as
+        fractions (``--verbose true`` brings it back)."""
+        parser = super()._prepare_subcommand_parser(klass, subcommand, **kwargs)
+        if subcommand in ("validate", "test"):
+            parser.set_defaults(verbose=False)
+        return parser
+
+    def instantiate_trainer(self, **kwargs: Any) -> L.Trainer:
+        """The trainer of the configuration, with two changes to its callbacks.
+
+        - A configuration that lists none of bevlab's reporting callbacks (``bevlab.callbacks``: IoU table,
+          validation pictures, skipped samples, early-stop notice) gets all of them with their defaults
+          (:func:`bevlab.callbacks.default_callbacks`); one that lists any of them gets exactly its list.
+        - Under ``fast_dev_run`` the ``ModelCheckpoint`` callbacks are left out: Lightning 2.6 skips their
+          checkpoints but still writes ``last.ckpt`` at the end, into ``checkpoints/`` of the working
+          directory.
+        """
+        from lightning.pytorch.callbacks import ModelCheckpoint
+
+        from bevlab.callbacks import REPORTING_CALLBACKS, default_callbacks
+
+        config = self._get(self.config_init, "trainer", default={})
+        given = kwargs.pop("callbacks", config.get("callbacks"))
+        callbacks = [] if given is None else list(given) if isinstance(given, list) else [given]
+        if not any(isinstance(c, REPORTING_CALLBACKS) for c in callbacks):
+            callbacks += default_callbacks()
+        if config.get("fast_dev_run"):
+            callbacks = [c for c in callbacks if not isinstance(c, ModelCheckpoint)]
+        return super().instantiate_trainer(callbacks=callbacks, **kwargs)
 
     def _parse_ckpt_path(self) -> None:
         """The model is built from the given configs and options; ``--ckpt_path`` provides its weights.
@@ -137,6 +209,12 @@ class BEVLabCLI(LightningCLI):
         if self.config["fit"].get("results"):
             raise ConfigError("--results applies to validate and test, not fit")
         self._check_checkpoint()
+        from bevlab.callbacks import StoppedEarlyNotice
+
+        invocation = getattr(self.parser, "invocation", None)
+        for callback in self.trainer.callbacks:
+            if isinstance(callback, StoppedEarlyNotice) and invocation is not None:
+                callback.command = list(invocation[0])  # the notice gives the command that continues
 
     def after_validate(self) -> None:
         self._write_results()
@@ -244,6 +322,7 @@ def run_lightning_cli(args: Sequence[str] | None, run: bool = True) -> BEVLabCLI
             datamodule_class=BEVDataModule,
             subclass_mode_model=True,
             subclass_mode_data=True,
+            save_config_callback=BEVLabSaveConfig,
             save_config_kwargs={"overwrite": True},
             parser_class=BEVLabArgumentParser,
             parser_kwargs={"prog": "bevlab", "default_env": True, "env_prefix": "BEVLAB"},

@@ -12,7 +12,15 @@ from dataclasses import dataclass
 
 from jsonargparse import ArgumentParser, Namespace
 
+from bevlab.data.home import data_path
+
 log = logging.getLogger("bevlab.prepare")
+DATA_PATH_OPTIONS = ("dataroot", "root", "out")
+"""Options holding data paths: relative ones are in the data home, as everywhere in bevlab."""
+DATA_PATHS_HELP = (
+    "Relative --dataroot, --root and --out are in bevlab's data home ($BEVLAB_DATA, default: the user's "
+    "cache folder), as the data modules' paths; write ./DIR for the working directory."
+)
 
 
 @dataclass(frozen=True)
@@ -155,11 +163,11 @@ def build_parser() -> ArgumentParser:
     parser = ArgumentParser(
         prog="bevlab prepare",
         description="Generate BEV label folders: one command, parallel, resumable, atomic writes, a manifest "
-        "with version stamp and class statistics. See docs/labels.md.",
+        "with version stamp and class statistics. See docs/labels.md. " + DATA_PATHS_HELP,
     )
     sub = parser.add_subcommands(dest="dataset")
     for name, dataset in DATASETS.items():
-        p = ArgumentParser(prog=f"bevlab prepare {name}", description=dataset.help)
+        p = ArgumentParser(prog=f"bevlab prepare {name}", description=f"{dataset.help}. {DATA_PATHS_HELP}")
         dataset.add_arguments(p)
         sub.add_subcommand(name, p, help=dataset.help)
     return parser
@@ -169,6 +177,9 @@ def main(argv: list[str]) -> int:
     parser = build_parser()
     cfg = parser.parse_args(argv)
     name = cfg.dataset
+    for option in DATA_PATH_OPTIONS:  # bevlab's one rule for data paths (bevlab.data.home)
+        if cfg[name].get(option):
+            cfg[name][option] = str(data_path(cfg[name][option]))
     try:
         return DATASETS[name].run(cfg[name])
     except ValueError as err:

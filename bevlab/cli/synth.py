@@ -7,6 +7,7 @@ import time
 
 from jsonargparse import ArgumentParser
 
+from bevlab.data.home import data_path
 from bevlab.data.synth.presets import PRESETS
 
 log = logging.getLogger("bevlab")
@@ -19,11 +20,14 @@ def build_parser() -> ArgumentParser:
         "parks, "
         "buildings, trees and traffic) and write it in the nuScenes v1.0 format or the Argoverse 2 sensor "
         "format, readable by nuscenes-devkit / av2 like the real datasets. Deterministic for a seed; "
-        "resumable.",
+        "resumable. A relative --out is in bevlab's data home ($BEVLAB_DATA, default: the user's cache "
+        "folder), where the data modules look for relative paths; write ./DIR for the working directory.",
     )
     parser.add_argument("--format", choices=["nuscenes", "av2"], default="nuscenes", help="output format")
     parser.add_argument(
-        "--out", required=True, help="output folder (new, empty, or an earlier run to resume)"
+        "--out",
+        required=True,
+        help="output folder (new, empty, or an earlier run to resume); relative: in the data home",
     )
     parser.add_argument(
         "--preset",
@@ -64,7 +68,7 @@ def main(argv: list[str]) -> int:
     start = time.perf_counter()
     try:
         root = generate(
-            cfg.out,
+            data_path(cfg.out),
             cfg.format,
             cfg.preset,
             scenes=cfg.scenes,

@@ -18,6 +18,7 @@ from typing import Literal
 
 from bevlab.data.clip_dataset import ClipDataset, FrameRecord
 from bevlab.data.clip_module import ClipDataModule, check_label_manifest, resolve_classes
+from bevlab.data.home import data_lock, data_path, not_in_data_home
 from bevlab.data.labels.manifest import read_manifest
 from bevlab.data.labels.reader import LabelReader
 from bevlab.data.protocol import ARGOVERSE2_LAYOUT
@@ -26,8 +27,9 @@ from bevlab.geometry import BEVGrid
 
 log = logging.getLogger("bevlab.data")
 
-DEFAULT_ROOT = "data/synthetic-av2"
-"""The built-in synthetic world in Argoverse 2 format, generated (with its labels) on first use."""
+DEFAULT_ROOT = "synthetic-av2"
+"""The built-in synthetic world in Argoverse 2 format (in the data home, :mod:`bevlab.data.home`), generated
+with its labels by ``prepare_data`` on first use."""
 DEFAULT_SYNTH = {"preset": "small", "scenes": 8, "samples_per_scene": 8, "image_size": (128, 96), "seed": 0}
 """How the built-in synthetic Argoverse 2 world is generated: 6 train, 1 val and 1 test log of 36 sweeps."""
 STAGES = ("train", "val", "test")
@@ -65,11 +67,12 @@ class Argoverse2DataModule(ClipDataModule):
     """Clips of Argoverse 2 (or of the synthetic world written in Argoverse 2 format).
 
     Args:
-        root: Argoverse 2 Sensor Dataset root holding ``train/``, ``val/`` (and ``test/``) log folders. The
-            default is the built-in synthetic world, generated with its labels on first use when missing.
+        root: Argoverse 2 Sensor Dataset root holding ``train/``, ``val/`` (and ``test/``) log folders; a
+            relative path is in the data home (:mod:`bevlab.data.home`). The default is the built-in synthetic
+            world, generated with its labels by ``prepare_data`` on first use.
         labels: folder holding one ``bevlab prepare argoverse2`` label folder per split (``<labels>/train``,
-            ``<labels>/val``, ``<labels>/test``); default ``<root>-labels``. Without ``<labels>/test`` the
-            test stage (what ``bevlab test`` reports) is the val split.
+            ``<labels>/val``, ``<labels>/test``; relative: in the data home); default ``<root>-labels``.
+            Without ``<labels>/test`` the test stage (what ``bevlab test`` reports) is the val split.
         train_logs: only these training log ids (default: every log of the train labels).
         val_logs: only these validation log ids (default: every log of the val labels).
         test_logs: only these test log ids (default: every log of the test labels).
@@ -140,38 +143,71 @@ class Argoverse2DataModule(ClipDataModule):
             classes, self.layout
         )
         self.grid = BEVGrid()
-        self.root, self.camera = Path(root), camera
-        self.labels_dir = Path(labels) if labels else default_labels(root)
+        self._root_text = str(root)
+        self.root, self.camera = data_path(root), camera
+        self.labels_dir = data_path(labels) if labels else default_labels(self.root)
         self.logs = {"train": train_logs, "val": val_logs, "test": test_logs}
 
     # ------------------------------------------------------------------------------------------ data on disk
     @property
     def is_default_synthetic(self) -> bool:
-        return self.root == Path(DEFAULT_ROOT)
+        return self.root == data_path(DEFAULT_ROOT)
 
     def prepare_data(self) -> None:
-        """Generate the built-in synthetic world and its labels when they are the default and missing."""
-        if not self.is_default_synthetic:
+        """Generate the built-in synthetic world and its labels when they are the default and missing (the
+        trainer calls this on one process per node, the ``bevlab`` CLI before it builds the model; runs
+        sharing the data home wait for each other)."""
+        if not self.is_default_synthetic or self._synthetic_ready():
             return
-        if not all((self.root / s).is_dir() for s in ("train", "val")):
-            try:
-                from bevlab.data.synth import generate
-            except ImportError as err:
-                raise DataError(
-                    f"root {self.root} does not exist and the synthetic world generator is not "
-                    f"available ({err})"
-                ) from err
-            log.info("generating the built-in synthetic Argoverse 2 world into %s (first use)", self.root)
-            generate(self.root, "av2", **DEFAULT_SYNTH)
-        from bevlab.data.labels.argoverse2 import prepare_argoverse2
+        with data_lock(self.root):
+            if not all((self.root / s).is_dir() for s in ("train", "val")):
+                try:
+                    from bevlab.data.synth import generate
+                except ImportError as err:
+                    raise DataError(
+                        f"root {self.root} does not exist and the synthetic world generator is not "
+                        f"available ({err})"
+                    ) from err
+                log.info("generating the built-in synthetic Argoverse 2 world into %s (first use)", self.root)
+                generate(self.root, "av2", **DEFAULT_SYNTH)
+            from bevlab.data.labels.argoverse2 import prepare_argoverse2
 
-        for stage in (s for s in STAGES if (self.root / s).is_dir()):
-            manifest = read_manifest(self.labels_dir / stage)
-            if manifest is None or not manifest.complete:  # missing or interrupted: (re)run, it resumes
-                log.info(
-                    "preparing the %s labels of %s into %s (first use)", stage, self.root, self.labels_dir
-                )
-                prepare_argoverse2(self.root, stage, self.labels_dir / stage, camera=self.camera)
+            for stage in self._stages_on_disk():
+                if not self._labels_complete(stage):  # missing or interrupted: (re)run, it resumes
+                    log.info(
+                        "preparing the %s labels of %s into %s (first use)", stage, self.root, self.labels_dir
+                    )
+                    prepare_argoverse2(self.root, stage, self.labels_dir / stage, camera=self.camera)
+
+    def _labels_complete(self, stage: str) -> bool:
+        manifest = read_manifest(self.labels_dir / stage)
+        return manifest is not None and manifest.complete
+
+    def _stages_on_disk(self) -> list[str]:
+        return [s for s in STAGES if (self.root / s).is_dir()]
+
+    def _synthetic_ready(self) -> bool:
+        on_disk = self._stages_on_disk()
+        return {"train", "val"} <= set(on_disk) and all(self._labels_complete(s) for s in on_disk)
+
+    def _require_data(self) -> None:
+        """``setup`` and ``class_frequencies`` read what exists and never generate: the built-in world before
+        ``prepare_data`` made it, or a relative root that is only in the working directory, is a
+        :class:`DataError` saying what to do."""
+        if self.is_default_synthetic and not self._synthetic_ready():
+            synth = DEFAULT_SYNTH
+            h, w = synth["image_size"]
+            raise DataError(
+                "the built-in synthetic Argoverse 2 world and its labels are not there yet",
+                path=self.root,
+                field="root",
+                hint="the data module's prepare_data() makes them (bevlab fit/validate/test/predict call it "
+                "first); in Python call prepare_data() before setup(), or run "
+                f"'bevlab synth --format av2 --out {self.root} --preset {synth['preset']} --scenes "
+                f"{synth['scenes']} --samples-per-scene {synth['samples_per_scene']} --image-size {h} {w} "
+                f"--seed {synth['seed']}' and '{self._command('train')}' (and the same for --split val and test)",
+            )
+        not_in_data_home(self._root_text, self.root, "root")
 
     def _command(self, stage: str) -> str:
         return (
@@ -214,7 +250,7 @@ class Argoverse2DataModule(ClipDataModule):
     def setup(self, stage: str | None = None) -> None:
         if self._datasets:
             return
-        self.prepare_data()
+        self._require_data()
         common = dict(
             image_size=self.image_size,
             image_label_stride=self.image_label_stride,
@@ -266,7 +302,7 @@ class Argoverse2DataModule(ClipDataModule):
         """Positive fraction of each of ``class_names`` on the training logs (for focal-loss alpha), from the
         train label folder's ``stats.json``."""
         if self._frequencies is None:
-            self.prepare_data()
+            self._require_data()
             logs, _ = self._stage_logs("train")
             self._frequencies = self.stats_frequencies(self.labels_dir / "train", logs, self.camera)
         return dict(self._frequencies)

@@ -40,6 +40,13 @@ class Clip(TypedDict, total=False):
     ``log_id/camera/image timestamp`` (Argoverse 2)."""
     scene: list[str]
     """Scene name or log id of the clip."""
+    skipped: torch.Tensor
+    """int64 ``b``, optional: how many bad samples each clip replaced (only with a data module's
+    ``on_bad_sample="skip"``; :class:`bevlab.callbacks.SkippedSamples` sums them per epoch)."""
+
+
+OPTIONAL_KEYS = ("skipped",)
+"""Keys of :class:`Clip` a data module may leave out; every other key is in every batch."""
 
 
 TENSOR_KEYS = ("images", "intrinsics", "world_from_cam", "ref_index", "labels", "fov", "visible", "valid",

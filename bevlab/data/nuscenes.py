@@ -16,15 +16,17 @@ from typing import Literal
 
 from bevlab.data.clip_dataset import ClipDataset, FrameRecord, KeyframeRecord, load_image
 from bevlab.data.clip_module import ClipDataModule, check_label_manifest, resolve_classes
-from bevlab.data.labels.manifest import MANIFEST
+from bevlab.data.home import data_lock, data_path, not_in_data_home
+from bevlab.data.labels.manifest import read_manifest
 from bevlab.data.labels.reader import LabelReader, detect_label_format
 from bevlab.errors import ConfigError, DataError
 from bevlab.geometry import BEVGrid
 
 log = logging.getLogger("bevlab.data")
 
-DEFAULT_DATAROOT = "data/synthetic"
-"""The built-in synthetic world: generated (with its labels) on first use when missing."""
+DEFAULT_DATAROOT = "synthetic"
+"""The built-in synthetic world (in the data home, :mod:`bevlab.data.home`): generated with its labels by
+``prepare_data`` on first use."""
 DEFAULT_VERSION = "v1.0-synth"
 LabelFormat = Literal["auto", "bevlab", "pon"]
 
@@ -94,11 +96,12 @@ class NuScenesDataModule(ClipDataModule):
     """Clips of nuScenes (or of the synthetic world written in nuScenes format) for training and evaluation.
 
     Args:
-        dataroot: nuScenes dataroot. The default is the built-in synthetic world, generated with its labels on
-            first use when missing.
+        dataroot: nuScenes dataroot; a relative path is in the data home (:mod:`bevlab.data.home`). The
+            default is the built-in synthetic world, generated with its labels by ``prepare_data`` on first
+            use.
         version: table folder (``v1.0-trainval``, ``v1.0-mini``, ``v1.0-synth``).
-        labels: label folder (``bevlab prepare nuscenes --out``, or a folder made by PON's generator); default
-            ``<dataroot>-labels/<version>``.
+        labels: label folder (``bevlab prepare nuscenes --out``, or a folder made by PON's generator;
+            relative: in the data home); default ``<dataroot>-labels/<version>``.
         split: ``pon`` (PON's 698/148 scenes), ``official`` (nuscenes-devkit; mini_train/mini_val on
             v1.0-mini), ``synthetic`` (``<dataroot>/<version>/bevlab_split.json``: scene-disjoint train, val
             and test), or ``auto``: synthetic when that file exists, else pon on v1.0-trainval, else official.
@@ -128,8 +131,8 @@ class NuScenesDataModule(ClipDataModule):
         jitter: (brightness, contrast, saturation, hue) strengths of that jitter.
         label_format: ``auto`` (detect), ``bevlab`` or ``pon``.
         on_bad_sample: a sample whose image or label file is missing or does not decode: ``fail`` stops the
-            run with the file's name; ``skip`` replaces it by the next good sample with a warning and the
-            task prints the epoch's count at its end (docs/data.md).
+            run with the file's name; ``skip`` replaces it by the next good sample with a warning, and the
+            ``bevlab.callbacks.SkippedSamples`` callback prints the epoch's count at its end (docs/data.md).
     """
 
     def __init__(
@@ -196,8 +199,9 @@ class NuScenesDataModule(ClipDataModule):
                 "(pon)", "pon", self.static_classes, self.object_classes, self.predict_occlusion, BEVGrid()
             )
         self.grid = BEVGrid()
-        self.dataroot, self.version, self.camera = Path(dataroot), version, camera
-        self.labels_dir = Path(labels) if labels else default_labels(dataroot, version)
+        self._dataroot_text = str(dataroot)
+        self.dataroot, self.version, self.camera = data_path(dataroot), version, camera
+        self.labels_dir = data_path(labels) if labels else default_labels(self.dataroot, version)
         self.split, self.train_scenes, self.val_scenes = split, train_scenes, val_scenes
         self.test_scenes, self.val_holdout = test_scenes, val_holdout
         self.label_format = label_format
@@ -205,25 +209,53 @@ class NuScenesDataModule(ClipDataModule):
     # ------------------------------------------------------------------------------------------ data on disk
     @property
     def is_default_synthetic(self) -> bool:
-        return self.dataroot == Path(DEFAULT_DATAROOT) and self.version == DEFAULT_VERSION
+        return self.dataroot == data_path(DEFAULT_DATAROOT) and self.version == DEFAULT_VERSION
 
     def prepare_data(self) -> None:
-        """Generate the built-in synthetic world and its labels when they are the default and missing."""
-        if self.is_default_synthetic and not (self.dataroot / self.version).is_dir():
-            try:
-                from bevlab.data.synth import generate
-            except ImportError as err:
-                raise DataError(
-                    f"dataroot {self.dataroot} does not exist and the synthetic world generator "
-                    f"is not available ({err})"
-                ) from err
-            log.info("generating the built-in synthetic world into %s (first use)", self.dataroot)
-            generate(self.dataroot, "nuscenes", preset="small", seed=0, version=self.version)
-        if self.is_default_synthetic and not (self.labels_dir / MANIFEST).is_file():
-            from bevlab.data.labels.nuscenes import prepare_nuscenes
+        """Generate the built-in synthetic world and its labels when they are the default and missing (the
+        trainer calls this on one process per node, the ``bevlab`` CLI before it builds the model; runs
+        sharing the data home wait for each other)."""
+        if not self.is_default_synthetic or self._synthetic_ready():
+            return
+        with data_lock(self.dataroot):
+            if not (self.dataroot / self.version).is_dir():
+                try:
+                    from bevlab.data.synth import generate
+                except ImportError as err:
+                    raise DataError(
+                        f"dataroot {self.dataroot} does not exist and the synthetic world generator "
+                        f"is not available ({err})"
+                    ) from err
+                log.info("generating the built-in synthetic world into %s (first use)", self.dataroot)
+                generate(self.dataroot, "nuscenes", preset="small", seed=0, version=self.version)
+            if not self._labels_complete():  # missing or interrupted: (re)run, it resumes
+                from bevlab.data.labels.nuscenes import prepare_nuscenes
 
-            log.info("preparing the labels of %s into %s (first use)", self.dataroot, self.labels_dir)
-            prepare_nuscenes(self.dataroot, self.version, self.labels_dir, cameras=[self.camera])
+                log.info("preparing the labels of %s into %s (first use)", self.dataroot, self.labels_dir)
+                prepare_nuscenes(self.dataroot, self.version, self.labels_dir, cameras=[self.camera])
+
+    def _labels_complete(self) -> bool:
+        manifest = read_manifest(self.labels_dir)
+        return manifest is not None and manifest.complete
+
+    def _synthetic_ready(self) -> bool:
+        return (self.dataroot / self.version).is_dir() and self._labels_complete()
+
+    def _require_data(self) -> None:
+        """``setup`` and ``class_frequencies`` read what exists and never generate: the built-in world before
+        ``prepare_data`` made it, or a relative dataroot that is only in the working directory, is a
+        :class:`DataError` saying what to do."""
+        if self.is_default_synthetic and not self._synthetic_ready():
+            raise DataError(
+                "the built-in synthetic world and its labels are not there yet",
+                path=self.dataroot,
+                field="dataroot",
+                hint="the data module's prepare_data() makes them (bevlab fit/validate/test/predict call it "
+                "first); in Python call prepare_data() before setup(), or run "
+                f"'bevlab synth --out {self.dataroot}' and 'bevlab prepare nuscenes --dataroot "
+                f"{self.dataroot} --version {self.version} --out {self.labels_dir} --cameras {self.camera}'",
+            )
+        not_in_data_home(self._dataroot_text, self.dataroot, "dataroot")
 
     def _label_format(self) -> str:
         from bevlab.data.labels.nuscenes import check_dataroot
@@ -318,7 +350,7 @@ class NuScenesDataModule(ClipDataModule):
     def setup(self, stage: str | None = None) -> None:
         if self._datasets:
             return
-        self.prepare_data()
+        self._require_data()
         from bevlab.data.labels.nuscenes import load_nuscenes
 
         reader = self._reader()
@@ -373,7 +405,7 @@ class NuScenesDataModule(ClipDataModule):
         label folder's ``stats.json``; PON-generated folders are scanned once).
         """
         if self._frequencies is None:
-            self.prepare_data()
+            self._require_data()
             if self._label_format() == "bevlab":
                 train = self.split_scenes()["train"]
                 self._frequencies = self.stats_frequencies(self.labels_dir, train, self.camera)

@@ -2,7 +2,7 @@
 
 from bevlab.metrics.iou import MEAN_GROUPS, SETTINGS, BEVIoU, class_thresholds
 from bevlab.metrics.results import RESULTS_FORMAT, iou_results, read_results, write_results
-from bevlab.metrics.table import iou_table
+from bevlab.metrics.table import iou_table, results_table
 
 __all__ = [
     "BEVIoU",
@@ -13,5 +13,6 @@ __all__ = [
     "iou_results",
     "iou_table",
     "read_results",
+    "results_table",
     "write_results",
 ]

@@ -11,12 +11,10 @@ from __future__ import annotations
 import logging
 import warnings
 from collections.abc import Callable, Mapping, Sequence
-from pathlib import Path
 
 import lightning as L
 import torch
 from lightning.pytorch.cli import LRSchedulerCallable, OptimizerCallable
-from rich.console import Console
 
 from bevlab.data.protocol import OCCLUSION
 from bevlab.errors import ConfigError, NonFiniteLossError
@@ -27,14 +25,13 @@ from bevlab.losses import (
     LossWeights,
     class_weights_from_frequencies,
 )
-from bevlab.metrics import BEVIoU, class_thresholds, iou_results, iou_table
+from bevlab.metrics import BEVIoU, class_thresholds, iou_results
 from bevlab.models.aggregators import MaskedMax
 from bevlab.models.backbones import ResNetBackbone
 from bevlab.models.base import Backbone, BEVDecoder, ImageBranch, TemporalAggregator
 from bevlab.models.bev_decoder import ResidualBEVDecoder
 from bevlab.models.image_branch import StaticObjectImageBranch
 from bevlab.models.network import BEVNet, BEVNetOutput
-from bevlab.viz import prediction_panel, save_png
 
 log = logging.getLogger("bevlab.tasks")
 DEFAULT_LOSS_WEIGHTS = LossWeights()
@@ -42,6 +39,10 @@ DEFAULT_LOSS_WEIGHTS = LossWeights()
 
 class BEVSegmentationTask(L.LightningModule):
     """Train and evaluate BEV segmentation of static classes, objects and occlusion (SPEC §3).
+
+    The task trains and computes: losses, the IoU metrics (logged as ``val/iou/<class>``, ...) and
+    ``evaluation_results``; the callbacks of :mod:`bevlab.callbacks` present them (the IoU table, validation
+    pictures, skipped samples).
 
     Args:
         backbone: the shared image encoder (default: the light ``ResNetBackbone()``, resnet18 up to layer2).
@@ -73,7 +74,8 @@ class BEVSegmentationTask(L.LightningModule):
             and predict.
         optimizer / lr_scheduler: injected by LightningCLI (``OptimizerCallable`` / ``LRSchedulerCallable``).
         monitor: the logged metric a scheduler such as ReduceLROnPlateau follows.
-        val_images: how many validation samples to draw each epoch (TensorBoard, else PNG under the log dir).
+        val_images: deprecated and ignored (kept so that older configs and checkpoints load): validation
+            pictures are the ``bevlab.callbacks.ValidationPictures`` callback's (its ``count``).
     """
 
     def __init__(
@@ -101,7 +103,7 @@ class BEVSegmentationTask(L.LightningModule):
         optimizer: OptimizerCallable = torch.optim.Adam,
         lr_scheduler: LRSchedulerCallable | None = None,
         monitor: str = "val/iou_mean",
-        val_images: int = 4,
+        val_images: int | None = None,
     ) -> None:
         super().__init__()
         with warnings.catch_warnings():
@@ -165,9 +167,11 @@ class BEVSegmentationTask(L.LightningModule):
         self.optimizer_factory = optimizer
         self.lr_scheduler_factory = lr_scheduler
         self.monitor = monitor
-        self.val_images = val_images
-        self._panels: list = []
-        self._skipped: dict[str, int] = {}
+        if val_images is not None:
+            log.warning(
+                "model.init_args.val_images is ignored: validation pictures are drawn by the "
+                "bevlab.callbacks.ValidationPictures callback (set its count under trainer.callbacks)"
+            )
         self.evaluation_results: dict[str, dict] = {}
         """The last computed IoU results per stage (``val``/``test``), in the layout of
         :func:`bevlab.metrics.iou_results` (``bevlab validate/test --results FILE`` writes them)."""
@@ -180,7 +184,6 @@ class BEVSegmentationTask(L.LightningModule):
         out = self.net(batch)
         terms = self.loss(out, batch)
         bs = batch["images"].shape[0]
-        self._count_skipped(batch, "train")
         if not torch.isfinite(terms["loss"]):
             self._stop_on_nonfinite_loss(terms, batch)
         self.log_dict(
@@ -204,26 +207,7 @@ class BEVSegmentationTask(L.LightningModule):
             "lower the learning rate or check those samples, then resume with --ckpt_path",
         )
 
-    def _count_skipped(self, batch: Mapping, stage: str) -> None:
-        if "skipped" in batch:  # the data module's on_bad_sample="skip"
-            self._skipped[stage] = self._skipped.get(stage, 0) + int(batch["skipped"].sum())
-
-    def _report_skipped(self, stage: str) -> None:
-        count = self._skipped.pop(stage, 0)
-        if count:
-            log.warning(
-                "%s epoch %d: %d bad sample(s) were skipped (on_bad_sample=skip); the warnings above name "
-                "their files",
-                stage,
-                self.current_epoch,
-                count,
-            )
-
-    def on_train_epoch_end(self) -> None:
-        self._report_skipped("train")
-
-    def _eval_step(self, stage: str, batch: Mapping[str, torch.Tensor], batch_idx: int) -> None:
-        self._count_skipped(batch, stage)
+    def _eval_step(self, stage: str, batch: Mapping[str, torch.Tensor], batch_idx: int) -> dict:
         out = self.net(batch)
         terms = self.loss(out, batch)
         self.log(f"{stage}/loss", terms["loss"], batch_size=batch["images"].shape[0], sync_dist=True)
@@ -231,24 +215,15 @@ class BEVSegmentationTask(L.LightningModule):
             self.metrics[f"{stage}_{setting}"].update(
                 out.bev, batch["labels"], batch["fov"], batch["visible"], batch["valid"]
             )
-        if stage == "val" and len(self._panels) < self.val_images and not self._skip_images():
-            region = (batch["valid"] & batch["fov"]).cpu()
-            for i in range(min(batch["images"].shape[0], self.val_images - len(self._panels))):
-                self._panels.append(
-                    prediction_panel(
-                        out.bev[i].float().cpu(),
-                        batch["labels"][i].cpu(),
-                        region[i],
-                        self.class_names,
-                        self.thresholds.tolist(),
-                    )
-                )
+        return {"logits": out.bev}
 
-    def validation_step(self, batch: Mapping[str, torch.Tensor], batch_idx: int) -> None:
-        self._eval_step("val", batch, batch_idx)
+    def validation_step(self, batch: Mapping[str, torch.Tensor], batch_idx: int) -> dict:
+        """Update the val IoU metrics; ``{"logits": b K gh gw}`` for callbacks (``ValidationPictures``)."""
+        return self._eval_step("val", batch, batch_idx)
 
-    def test_step(self, batch: Mapping[str, torch.Tensor], batch_idx: int) -> None:
-        self._eval_step("test", batch, batch_idx)
+    def test_step(self, batch: Mapping[str, torch.Tensor], batch_idx: int) -> dict:
+        """Update the test IoU metrics; ``{"logits": b K gh gw}`` for callbacks."""
+        return self._eval_step("test", batch, batch_idx)
 
     def predict_step(self, batch: Mapping[str, torch.Tensor], batch_idx: int) -> dict:
         """``{"token", "scene", "logits" (b K gh gw; probabilities = logits.sigmoid()), "class_names"}``;
@@ -269,7 +244,7 @@ class BEVSegmentationTask(L.LightningModule):
         self._end_epoch("test")
 
     def _end_epoch(self, stage: str) -> None:
-        self._report_skipped(stage)
+        """Log the epoch's IoU values, keep them in ``evaluation_results[stage]``, reset the metrics."""
         metrics = [self.metrics[f"{stage}_visible"], self.metrics[f"{stage}_fov"]]
         if not metrics[0].update_called:  # e.g. limit_val_batches=0
             return
@@ -287,13 +262,8 @@ class BEVSegmentationTask(L.LightningModule):
                 values[name] = value.float()
         self.log_dict(values, sync_dist=False)
         self.evaluation_results[stage] = iou_results(metrics, stage, self._split_name(stage))
-        trainer = self._trainer
-        if trainer is not None and trainer.is_global_zero and not trainer.sanity_checking:
-            Console().print(iou_table(metrics, split=self._split_name(stage)))
-            self._write_panels()
         for m in metrics:
             m.reset()
-        self._panels = []
 
     def _split_name(self, stage: str) -> str:
         """What the data module says the stage's data is (``BEVDataModule.split_description``)."""
@@ -303,25 +273,6 @@ class BEVSegmentationTask(L.LightningModule):
         if isinstance(dm, BEVDataModule):
             return dm.split_description(stage)
         return stage if dm is None else f"{stage} ({type(dm).__name__})"
-
-    def _skip_images(self) -> bool:
-        t = self._trainer
-        return t is None or self.val_images <= 0 or bool(t.sanity_checking) or bool(t.fast_dev_run)
-
-    def _write_panels(self) -> None:
-        if not self._panels:
-            return
-        from lightning.pytorch.loggers import TensorBoardLogger
-
-        epoch = self.current_epoch
-        for logger in self.loggers:
-            if isinstance(logger, TensorBoardLogger):
-                for i, panel in enumerate(self._panels):
-                    logger.experiment.add_image(f"val/prediction_{i}", panel, epoch, dataformats="HWC")
-                return
-        root = Path(self._trainer.log_dir or self._trainer.default_root_dir)
-        for i, panel in enumerate(self._panels):
-            save_png(root / "val_images" / f"epoch{epoch:03d}_{i}.png", panel)
 
     # ------------------------------------------------------------------------------------------------ optim
     def configure_optimizers(self):

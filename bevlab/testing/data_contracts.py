@@ -11,7 +11,7 @@ from typing import Any
 import torch
 
 from bevlab.data.base import BEVDataModule
-from bevlab.data.batch import Clip
+from bevlab.data.batch import OPTIONAL_KEYS, Clip
 from bevlab.data.protocol import OCCLUSION
 from bevlab.geometry import BEVGrid
 from bevlab.testing.contracts import _fail
@@ -41,14 +41,15 @@ def check_batch(
 ) -> None:
     """Check a collated batch against :mod:`bevlab.data.batch`.
 
-    Rules: every key of the contract is there (extra keys are allowed); dtypes as :data:`BATCH_DTYPES`;
+    Rules: every key of the contract is there (extra keys are allowed; ``skipped`` may be left out, when
+    present it is an int64 ``b`` tensor of counts >= 0); dtypes as :data:`BATCH_DTYPES`;
     shapes agree with ``b t 3 H W`` images, ``K = len(class_names)`` and the grid; image-level maps are at
     ``ceil(H / s), ceil(W / s)`` for ``image_label_stride`` ``s`` (None: some integer stride); images in
     [0, 1]; ``ref_index`` among the frames; intrinsics ``[[fx, 0, cx], [0, fy, cy], [0, 0, 1]]`` with
     positive focal lengths; ``world_from_cam`` rigid; ``visible`` inside ``fov``; the occlusion channel (when
     predicted) is ``fov & ~visible``; one ``token`` and ``scene`` string per clip.
     """
-    missing = [k for k in Clip.__annotations__ if k not in batch]
+    missing = [k for k in Clip.__annotations__ if k not in batch and k not in OPTIONAL_KEYS]
     if missing:
         _fail(who, "keys of the batch contract are missing", ", ".join(missing))
     for key, dtype in BATCH_DTYPES.items():
@@ -124,6 +125,17 @@ def check_batch(
             or not all(isinstance(v, str) for v in value)
         ):
             _fail(who, f"'{key}' must be a list of {b} strings (one per clip)", f"got {value!r:.80}")
+    if "skipped" in batch:
+        skipped = batch["skipped"]
+        if (
+            not isinstance(skipped, torch.Tensor)
+            or skipped.dtype != torch.int64
+            or tuple(skipped.shape) != (b,)
+        ):
+            got = f"{skipped.dtype} {tuple(skipped.shape)}" if isinstance(skipped, torch.Tensor) else skipped
+            _fail(who, f"'skipped' must be an int64 tensor of shape ({b},)", f"got {got}")
+        if (skipped < 0).any():
+            _fail(who, "'skipped' must count bad samples (>= 0)", f"got {skipped.tolist()}")
 
 
 def check_datamodule(

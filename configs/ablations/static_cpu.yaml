@@ -7,8 +7,8 @@
 # the ResNet row a ResNet-50 up to layer2 with the same widths (cpu/resnet50.yaml); random initialisation.
 title: "Main ablation (paper Tab. 3), static classes, CPU size on the synthetic benchmark world"
 setup:
-  - [synth, --out, data/synthetic-benchmark-cpu, --preset, benchmark, --scenes, 48, --image-size, 225, 400, --workers, 2, --no-progress]
-  - [prepare, nuscenes, --dataroot, data/synthetic-benchmark-cpu, --version, v1.0-synth, --out, data/synthetic-benchmark-cpu-labels/v1.0-synth, --workers, 2, --no-progress]
+  - [synth, --out, synthetic-benchmark-cpu, --preset, benchmark, --scenes, 48, --image-size, 225, 400, --workers, 2, --no-progress]
+  - [prepare, nuscenes, --dataroot, synthetic-benchmark-cpu, --version, v1.0-synth, --out, synthetic-benchmark-cpu-labels/v1.0-synth, --workers, 2, --no-progress]
 base: [../base.yaml, ../model/light.yaml, cpu/data.yaml, cpu/train.yaml, setting/static.yaml]
 seeds: [0, 1, 2]
 rows:

@@ -5,8 +5,8 @@
 #   bevlab ablate --grid configs/ablations/temporal_cpu.yaml --out runs/temporal_cpu
 title: "Frames, gap and pose noise (paper Fig. ablation), CPU size on the synthetic benchmark world"
 setup:
-  - [synth, --out, data/synthetic-benchmark-cpu, --preset, benchmark, --scenes, 48, --image-size, 225, 400, --workers, 2, --no-progress]
-  - [prepare, nuscenes, --dataroot, data/synthetic-benchmark-cpu, --version, v1.0-synth, --out, data/synthetic-benchmark-cpu-labels/v1.0-synth, --workers, 2, --no-progress]
+  - [synth, --out, synthetic-benchmark-cpu, --preset, benchmark, --scenes, 48, --image-size, 225, 400, --workers, 2, --no-progress]
+  - [prepare, nuscenes, --dataroot, synthetic-benchmark-cpu, --version, v1.0-synth, --out, synthetic-benchmark-cpu-labels/v1.0-synth, --workers, 2, --no-progress]
 base: [../base.yaml, ../model/light.yaml, cpu/data.yaml, cpu/train.yaml, setting/static.yaml]
 seeds: [0, 1]
 rows:

@@ -1,5 +1,6 @@
-# The built-in synthetic world in Argoverse 2 format (6 train + 2 val logs, portrait ring_front_center), generated
-# with its labels into data/synthetic-av2 (+ data/synthetic-av2-labels) on first use, about 30 s. A data overlay:
+# The built-in synthetic world in Argoverse 2 format (6 train + 2 val logs, portrait ring_front_center),
+# generated with its labels into synthetic-av2 (+ synthetic-av2-labels) of the data home on first use, about
+# 30 s. A data overlay:
 #   bevlab fit --config configs/quickstart.yaml --config configs/data/argoverse2_synthetic.yaml
 # The model's heads size themselves from the data module (drivable_area, ped_crossing, lane + occlusion here).
 # Every init_arg is stated: a later config that swaps class_path keeps the earlier one's init_args this class
@@ -7,7 +8,7 @@
 data:
   class_path: bevlab.data.argoverse2.Argoverse2DataModule
   init_args:
-    root: data/synthetic-av2      # the built-in synthetic world (made on first use)
+    root: synthetic-av2           # the built-in synthetic world, in the data home (made on first use)
     labels: null                  # <root>-labels/{train,val}
     train_logs: null
     val_logs: null

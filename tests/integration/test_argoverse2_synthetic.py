@@ -269,17 +269,26 @@ def test_the_models_heads_size_themselves_from_the_data_module(synthetic, tmp_pa
         assert cli.model(batch).bev.shape == (1, 8, 196, 200)
 
 
-def test_default_synthetic_root_is_generated_and_labelled_on_first_use(tmp_path, monkeypatch):
+def test_default_synthetic_root_is_made_by_prepare_data_in_the_data_home(tmp_path, monkeypatch):
     import bevlab.data.argoverse2 as av2_module
     from bevlab.data import Argoverse2DataModule
+    from bevlab.errors import DataError
 
     tiny = {"preset": "tiny", "scenes": 2, "samples_per_scene": 2, "image_size": (64, 48), "seed": 0}
     monkeypatch.setattr(av2_module, "DEFAULT_SYNTH", tiny)  # the default's recipe, at a test's size
+    monkeypatch.setenv("BEVLAB_DATA", str(tmp_path / "home"))
     monkeypatch.chdir(tmp_path)
     dm = Argoverse2DataModule(image_size=(32, 24), batch_size=1)
-    assert dm.is_default_synthetic
+    assert dm.is_default_synthetic and dm.root == tmp_path / "home" / "synthetic-av2"
+    with pytest.raises(DataError, match="prepare_data.*bevlab synth --format av2"):
+        dm.class_frequencies()  # reads what exists, generates nothing
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
+    dm.prepare_data()
     assert next(iter(dm.val_dataloader()))["images"].shape == (1, 5, 3, 32, 24)
-    manifests = [tmp_path / "data" / "synthetic-av2-labels" / s / "manifest.json" for s in ("train", "val")]
+    labels = tmp_path / "home" / "synthetic-av2-labels"
+    manifests = [labels / s / "manifest.json" for s in ("train", "val")]
     stamps = [m.stat().st_mtime_ns for m in manifests]
-    Argoverse2DataModule(image_size=(32, 24)).setup()  # second use: nothing generated or labelled again
+    again = Argoverse2DataModule(image_size=(32, 24))  # second use: nothing generated or labelled again
+    again.prepare_data()
+    again.setup()
     assert [m.stat().st_mtime_ns for m in manifests] == stamps

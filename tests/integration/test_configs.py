@@ -69,6 +69,8 @@ def composition(name: str) -> list[str]:
         return ["base.yaml", "model/light.yaml", DATA, name]
     if name in ("online.yaml", "predict.yaml"):  # overlays of a complete run (clips; prediction writer)
         return ["quickstart.yaml", DATA, name]
+    if name.startswith("trainer/"):  # trainer overlays of a complete run (e.g. the CSV logger)
+        return ["quickstart.yaml", DATA, name]
     if name.startswith("ablations/"):
         return ["base.yaml", "model/light.yaml", name]
     if "/" not in name:  # quickstart.yaml, paper_*.yaml, ablate_*.yaml: complete runs

@@ -37,7 +37,6 @@ def overfit(steps: int, clips: int, objects: tuple[str, ...] = ()) -> dict[str, 
         margins=(4.0, 4.0, 4.0),
         class_frequencies=dm.class_frequencies(),
         optimizer=functools.partial(torch.optim.Adam, lr=3e-3),
-        val_images=0,
     )
     epochs = steps // -(-clips // 2)
     trainer = L.Trainer(

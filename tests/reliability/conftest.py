@@ -66,11 +66,14 @@ TINY_MODEL = {
         "bev_decoder": {"class_path": "bevlab.models.ResidualBEVDecoder",
                         "init_args": {"channels": 16, "blocks": 1, "up_channels": 8}},
         "margins": [2.0, 2.0, 2.0],
-        "val_images": 0,
         "optimizer": {"class_path": "torch.optim.SGD", "init_args": {"lr": 0.01, "momentum": 0.9}},
         "lr_scheduler": {"class_path": "torch.optim.lr_scheduler.StepLR", "init_args": {"step_size": 1}},
     },
 }  # fmt: skip
+
+
+REPORTING = [{"class_path": f"bevlab.callbacks.{name}"} for name in ("IoUTable", "SkippedSamples")]
+"""The reporting callbacks of the tiny runs (no pictures)."""
 
 
 def fit_config(tmp_path: Path, root: Path, trainer: dict | None = None, **data_args) -> list[str]:
@@ -90,6 +93,7 @@ def fit_config(tmp_path: Path, root: Path, trainer: dict | None = None, **data_a
             "accelerator": "cpu", "devices": 1, "precision": "32-true", "logger": False,
             "enable_progress_bar": False, "enable_model_summary": False, "num_sanity_val_steps": 0,
             "default_root_dir": str(tmp_path / "run"), "max_epochs": 1, "limit_val_batches": 1,
+            "callbacks": REPORTING,
             **(trainer or {}),
         },
         "data": {"class_path": "bevlab.data.nuscenes.NuScenesDataModule", "init_args": init_args},

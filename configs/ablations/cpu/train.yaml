@@ -9,7 +9,6 @@ trainer:
   log_every_n_steps: 25
 model:
   init_args:
-    val_images: 2
     optimizer:
       class_path: torch.optim.Adam
       init_args:

@@ -214,7 +214,9 @@ def test_data_errors_say_what_to_do(dataset, tmp_path):
         module(dataset, camera="CAM_BACK").setup()
 
 
-def test_default_synthetic_dataroot_is_generated_and_labelled_on_first_use(tmp_path, monkeypatch):
+@pytest.fixture
+def fake_generator(monkeypatch):
+    """``bevlab.data.synth.generate`` replaced by a tiny 2-scene world; the list of its calls."""
     import json
     import sys
     import types
@@ -233,12 +235,73 @@ def test_default_synthetic_dataroot_is_generated_and_labelled_on_first_use(tmp_p
         return out
 
     monkeypatch.setitem(sys.modules, "bevlab.data.synth", types.SimpleNamespace(generate=generate))
-    monkeypatch.chdir(tmp_path)
+    return calls
+
+
+def test_default_synthetic_dataroot_is_made_by_prepare_data_in_the_data_home(
+    tmp_path, monkeypatch, fake_generator
+):
+    from bevlab.errors import DataError
+
+    home = tmp_path / "home"
+    monkeypatch.setenv("BEVLAB_DATA", str(home))
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
     dm = NuScenesDataModule(image_size=(32, 48))
-    assert dm.is_default_synthetic
+    assert dm.is_default_synthetic and dm.dataroot == home / "synthetic"
+    assert dm.labels_dir == home / "synthetic-labels" / "v1.0-synth"
+    # setup and the statistics read what exists: before prepare_data they say what to do, and make nothing
+    for first_use in (dm.setup, dm.class_frequencies):
+        with pytest.raises(DataError, match="prepare_data") as err:
+            first_use()
+        assert f"bevlab synth --out {home / 'synthetic'}" in str(err.value)
+    assert fake_generator == [] and not (home / "synthetic").exists()
+    dm.prepare_data()
+    assert fake_generator == [(str(home / "synthetic"), "nuscenes", "small", 0, "v1.0-synth")]
+    assert (home / "synthetic-labels/v1.0-synth/manifest.json").is_file()
     batch = next(iter(dm.train_dataloader()))
-    assert calls == [("data/synthetic", "nuscenes", "small", 0, "v1.0-synth")]
-    assert (tmp_path / "data/synthetic-labels/v1.0-synth/manifest.json").is_file()
     assert batch["scene"] == ["scene-5000", "scene-5000"]
-    NuScenesDataModule(image_size=(32, 48)).setup()  # second use: nothing generated again
-    assert len(calls) == 1
+    assert not any(elsewhere.iterdir())  # nothing in the working directory
+    again = NuScenesDataModule(image_size=(32, 48))  # second use: nothing generated again
+    again.prepare_data()
+    again.setup()
+    assert len(fake_generator) == 1
+
+
+def test_the_cli_prepares_the_data_before_it_builds_the_model(tmp_path, monkeypatch, fake_generator):
+    """The model needs the class frequencies when it is built, before ``trainer.fit`` calls prepare_data:
+    the CLI runs prepare_data first (its link of class_frequencies)."""
+    import warnings
+    from pathlib import Path
+
+    from bevlab.cli.lightning import run_lightning_cli
+
+    monkeypatch.setenv("BEVLAB_DATA", str(tmp_path / "home"))
+    monkeypatch.chdir(tmp_path)
+    configs = Path(__file__).resolve().parents[3] / "configs"
+    args = ["fit", "--config", str(configs / "base.yaml"), "--config", str(configs / "model/light.yaml"),
+            "--data", "NuScenesDataModule", "--data.init_args.image_size", "[32, 48]",
+            "--data.init_args.batch_size", "1", "--trainer.fast_dev_run", "true",
+            "--trainer.accelerator", "cpu", "--trainer.enable_progress_bar", "false",
+            "--trainer.enable_model_summary", "false"]  # fmt: skip
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        cli = run_lightning_cli(args)
+    assert len(fake_generator) == 1 and cli.trainer.global_step == 1
+    frequencies = cli.model.hparams["class_frequencies"]
+    assert set(frequencies) == set(cli.datamodule.class_names) and frequencies["drivable_area"] > 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["home"]  # fast_dev_run: no file here
+
+
+def test_a_relative_dataroot_only_in_the_working_directory_says_how_to_use_it(dataset, tmp_path, monkeypatch):
+    from bevlab.errors import DataError
+
+    monkeypatch.setenv("BEVLAB_DATA", str(tmp_path / "home"))
+    monkeypatch.chdir(dataset.parent)  # holds data/ and data-labels/
+    with pytest.raises(DataError, match=r"does not exist in the data home .*write './data'") as err:
+        module("data").setup()
+    assert str(tmp_path / "home" / "data") in str(err.value)
+    dm = module("./data")  # explicitly the working directory
+    assert dm.dataroot == dataset and dm.labels_dir == dataset.parent / "data-labels" / "v1.0-mini"
+    dm.setup()

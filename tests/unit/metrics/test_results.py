@@ -7,7 +7,7 @@ import json
 import pytest
 import torch
 
-from bevlab.metrics import BEVIoU, iou_results, read_results, write_results
+from bevlab.metrics import BEVIoU, iou_results, iou_table, read_results, results_table, write_results
 
 NAMES = ("drivable_area", "carpark")
 
@@ -53,3 +53,20 @@ def test_reading_another_file_is_a_clear_error(tmp_path):
         read_results(tmp_path / "x.json")
     with pytest.raises(ValueError, match="missing.json: unreadable"):
         read_results(tmp_path / "missing.json")
+
+
+def test_a_results_file_prints_the_same_table_as_the_metrics(tmp_path):
+    from rich.console import Console
+
+    def text(table) -> str:
+        console = Console(record=True, width=140)
+        console.print(table)
+        return console.export_text()
+
+    metrics = _metrics()
+    written = write_results(tmp_path / "r.json", iou_results(metrics, "val", "val (X)"))
+    from_file = text(results_table(read_results(written)))
+    assert from_file == text(iou_table(metrics, split="val (X)"))
+    flat = " ".join(from_file.replace("│", " ").split())
+    assert "drivable_area 33.3 50.0 2" in flat and "carpark n/a (no GT) n/a (no GT) 0" in flat
+    assert "mean (2 classes) 33.3 50.0" in flat

@@ -1,4 +1,5 @@
-"""BEVSegmentationTask: steps, the IoU table, validation pictures, checkpoints, optimisers, layout errors."""
+"""BEVSegmentationTask: steps, metrics and evaluation results, checkpoints, optimisers, layout errors (the
+reporting callbacks: tests/unit/callbacks)."""
 
 from __future__ import annotations
 
@@ -60,15 +61,11 @@ def dm():
     )
 
 
-def test_fit_and_validate_print_the_table_and_save_pictures(dm, tmp_path, capsys):
-    task = tiny(dm, val_images=3)
-    t = trainer(tmp_path)
+def test_fit_and_test_log_the_metrics_and_keep_the_results_but_report_nothing(dm, tmp_path, capsys):
+    task = tiny(dm)
+    t = trainer(tmp_path)  # no bevlab.callbacks: the task alone prints and draws nothing
     t.fit(task, dm)
-    out = " ".join(capsys.readouterr().out.split())
-    assert "BEV IoU [%], split 'val (WarpedWorldDataModule: 2 scenes)'" in out and "6 classes" in out
-    assert "no ground truth (left out of the means): occlusion" in out  # the flat world occludes nothing
-    pictures = sorted((tmp_path / "val_images").glob("*.png"))
-    assert [p.name for p in pictures] == ["epoch000_0.png", "epoch000_1.png"]  # 2 val clips < 3 asked for
+    assert "BEV IoU" not in capsys.readouterr().out and not (tmp_path / "val_images").exists()
     metrics = t.callback_metrics
     for key in (
         "val/iou/drivable_area",
@@ -82,9 +79,32 @@ def test_fit_and_validate_print_the_table_and_save_pictures(dm, tmp_path, capsys
         "train/loss_image_objects",
     ):
         assert key in metrics, key
+    results = task.evaluation_results["val"]
+    assert results["split"] == "val (WarpedWorldDataModule: 2 scenes)" and results["samples"] == 2
+    assert results["settings"]["visible"]["iou"]["drivable_area"] == pytest.approx(
+        float(metrics["val/iou/drivable_area"])
+    )
+    assert results["settings"]["visible"]["iou"]["occlusion"] is None  # the flat world occludes nothing
     t.test(task, dm)
-    assert "split 'test (WarpedWorldDataModule: 2 scenes)'" in " ".join(capsys.readouterr().out.split())
     assert "test/iou/walkway" in t.callback_metrics
+    assert task.evaluation_results["test"]["split"] == "test (WarpedWorldDataModule: 2 scenes)"
+
+
+def test_evaluation_steps_return_the_logits_for_callbacks(dm):
+    import warnings
+
+    task = tiny(dm).eval()
+    batch = next(iter(dm.val_dataloader()))
+    with torch.no_grad(), warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # self.log() without a trainer
+        out = task.validation_step(batch, 0)
+    assert out["logits"].shape == (2, len(dm.class_names), *dm.grid.shape)
+
+
+def test_val_images_is_accepted_and_ignored_with_a_warning(dm, caplog):
+    task = tiny(dm, val_images=3)  # older configs and checkpoints have it
+    assert "val_images is ignored" in caplog.text and "ValidationPictures" in caplog.text
+    assert task.hparams["val_images"] == 3
 
 
 def test_load_from_checkpoint_gives_identical_outputs(dm, tmp_path):
@@ -103,9 +123,7 @@ def test_load_from_checkpoint_gives_identical_outputs(dm, tmp_path):
     assert torch.equal(restored.loss.positive_weight, task.loss.positive_weight)
 
 
-def test_tensorboard_pictures_and_scheduler(dm, tmp_path):
-    from lightning.pytorch.loggers import TensorBoardLogger
-
+def test_scheduler_follows_the_monitor(dm):
     task = tiny(
         dm,
         optimizer=functools.partial(torch.optim.SGD, lr=0.01),
@@ -116,10 +134,6 @@ def test_tensorboard_pictures_and_scheduler(dm, tmp_path):
         isinstance(config["optimizer"], torch.optim.SGD)
         and config["lr_scheduler"]["monitor"] == "val/iou_mean"
     )
-    logger = TensorBoardLogger(tmp_path, name="tb")
-    trainer(tmp_path, logger=logger, max_epochs=1, log_every_n_steps=1).fit(task, dm)
-    events = list((tmp_path / "tb").rglob("events.out.tfevents.*"))
-    assert events and not (tmp_path / "val_images").exists()
 
 
 def test_frozen_parameters_are_not_optimised(dm):

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from bevlab.data.batch import Clip
+from bevlab.data.batch import OPTIONAL_KEYS, Clip
 from bevlab.data.protocol import OCCLUSION, STATIC_CLASSES
 from bevlab.geometry import BEVGrid
 from bevlab.testing import (
@@ -22,7 +22,7 @@ from bevlab.testing.data import _COLOURS
 def check_contract(batch: dict, b: int, t: int, class_names, image_hw, grid: BEVGrid) -> None:
     """The contract checker, the exact key set and the sizes asked for."""
     check_batch(batch, class_names, grid, image_label_stride=4)
-    assert set(batch) == set(Clip.__annotations__)
+    assert set(batch) == set(Clip.__annotations__) - set(OPTIONAL_KEYS)
     assert tuple(batch["images"].shape) == (b, t, 3, *image_hw)
 
 
