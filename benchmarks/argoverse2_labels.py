@@ -4,7 +4,7 @@ Labels: the real Argoverse 2 sample log (../shared/fixtures/av2 or $BEVLAB_FIXTU
 81 cuboids a sweep, a Pittsburgh intersection's vector map) with placeholder images (the log has none),
 labelled ``--repeat`` times; prints camera frames per second on one core and the one-off cost of opening a
 log. Clips: evaluation clips of the built-in synthetic Argoverse 2 world (generated on first use
-into data/synthetic-av2), frames per second at the data module's default size.
+into synthetic-av2 of the data home), frames per second at the data module's default size.
 
     PYTHONPATH=$PWD python benchmarks/argoverse2_labels.py [--repeat 10]
 """
@@ -70,6 +70,7 @@ def clip_speed(batches: int) -> None:
 
     torch.set_num_threads(1)
     dm = Argoverse2DataModule(batch_size=1, augment=False)
+    dm.prepare_data()  # the built-in world, generated on first use (in the data home)
     ds = dm.dataset("val")
     ds[0]
     start = time.perf_counter()

@@ -186,7 +186,11 @@ def test_skip_policy_replaces_bad_samples_counts_them_and_fail_stops(data, caplo
     with pytest.raises(BadSampleError):
         list(data_module(data, batch_size=3).train_dataloader())
     with caplog.at_level(logging.WARNING, logger="bevlab.data"):
-        batches = list(data_module(data, batch_size=3, on_bad_sample="skip").train_dataloader())
+        dm = data_module(data, batch_size=3, on_bad_sample="skip")
+        batches = list(dm.train_dataloader())
+    from bevlab.testing import check_batch
+
+    check_batch(batches[0], dm.class_names, dm.grid, image_label_stride=dm.image_label_stride)  # with skipped
     skipped = int(sum(b["skipped"].sum() for b in batches))
     assert skipped >= 1 and sum(len(b["token"]) for b in batches) == 3  # every item still yields a clip
     assert caplog.text.count("skipping bad sample") == skipped and str(image.absolute()) in caplog.text

@@ -246,6 +246,9 @@ def _outside_fov(batch):
         (_outside_fov, "'visible' must lie inside 'fov'"),
         (_wrong_occlusion, "the occlusion channel must be 'fov' and not 'visible'"),
         (_set("token", "one-token"), "'token' must be a list of 2 strings"),
+        (_set("skipped", torch.tensor([0, 1]).int()), r"'skipped' must be an int64 tensor of shape"),
+        (_set("skipped", torch.tensor([1])), r"'skipped' must be an int64 tensor of shape \(2,\)"),
+        (_set("skipped", torch.tensor([0, -1])), r"'skipped' must count bad samples \(>= 0\)"),
     ],
 )
 def test_check_batch_catches(edit, message):
@@ -258,6 +261,16 @@ def test_check_batch_catches(edit, message):
 
 def test_check_batch_knows_every_key_of_the_contract():
     assert set(BATCH_DTYPES) == set(TENSOR_KEYS)
+
+
+def test_skipped_is_an_optional_key_of_the_contract():
+    from bevlab.data.batch import OPTIONAL_KEYS, Clip
+
+    assert OPTIONAL_KEYS == ("skipped",) and "skipped" in Clip.__annotations__
+    batch = _batch()
+    check_batch(batch, NAMES, GRID)  # without it (on_bad_sample="fail")
+    batch["skipped"] = torch.tensor([0, 3])
+    check_batch(batch, NAMES, GRID)  # with it (on_bad_sample="skip")
 
 
 class NoGrid(WarpedWorldDataModule):
