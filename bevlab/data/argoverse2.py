@@ -205,7 +205,7 @@ class Argoverse2DataModule(ClipDataModule):
                 "first); in Python call prepare_data() before setup(), or run "
                 f"'bevlab synth --format av2 --out {self.root} --preset {synth['preset']} --scenes "
                 f"{synth['scenes']} --samples-per-scene {synth['samples_per_scene']} --image-size {h} {w} "
-                f"--seed {synth['seed']}' and '{self._command('train')}' (and the same for --split val and test)",
+                f"--seed {synth['seed']}' and '{self._command('train')}' (and --split val, test)",
             )
         not_in_data_home(self._root_text, self.root, "root")
 

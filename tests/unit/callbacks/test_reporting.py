@@ -48,13 +48,13 @@ def test_the_table_prints_after_every_validation_and_test(dm, tmp_path, capsys):
     task = tiny(dm)
     t.fit(task, dm)
     out = _out(capsys)
-    title = "BEV IoU [%], split 'val (WarpedWorldDataModule)', 6 classes"
+    title = "BEV IoU [%], split 'val (WarpedWorldDataModule: 2 scenes)', 6 classes"
     assert out.count(title) == 2  # two epochs, not the sanity check
     assert "no ground truth (left out of the means): occlusion" in out  # the flat world occludes nothing
     walkway = task.evaluation_results["val"]["settings"]["visible"]["iou"]["walkway"]
     assert f"walkway │ {100 * walkway:.1f}" in out
     t.test(task, dm)
-    assert "split 'test (WarpedWorldDataModule)'" in _out(capsys)
+    assert "split 'test (WarpedWorldDataModule: 2 scenes)'" in _out(capsys)
 
 
 def test_an_epoch_that_computed_nothing_prints_nothing(dm, tmp_path, capsys):

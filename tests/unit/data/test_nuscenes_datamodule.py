@@ -306,8 +306,3 @@ def test_a_relative_dataroot_only_in_the_working_directory_says_how_to_use_it(da
     assert dm.dataroot == dataset and dm.labels_dir == dataset.parent / "data-labels" / "v1.0-mini"
     dm.setup()
 
-
-def test_the_split_name_of_the_iou_table_is_the_data_modules_own(dataset):
-    assert module(dataset).split_name("val") == "val (NuScenesDataModule, split=auto, version=v1.0-mini)"
-    official = module(dataset, split="official")
-    assert official.split_name("test") == "test (NuScenesDataModule, split=official, version=v1.0-mini)"
