@@ -126,9 +126,9 @@ def bench_loading(
     rows = []
     for w in workers:
         dm = NuScenesDataModule(
-            str(dataroot),
+            str(Path(dataroot).absolute()),  # as given on the command line, not in bevlab's data home
             version,
-            labels=str(labels),
+            labels=str(Path(labels).absolute()),
             image_size=image_size,
             eval_num_frames=frames,
             batch_size=1,
