@@ -305,4 +305,3 @@ def test_a_relative_dataroot_only_in_the_working_directory_says_how_to_use_it(da
     dm = module("./data")  # explicitly the working directory
     assert dm.dataroot == dataset and dm.labels_dir == dataset.parent / "data-labels" / "v1.0-mini"
     dm.setup()
-
