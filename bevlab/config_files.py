@@ -72,7 +72,8 @@ def config_dir(package: str = PACKAGE) -> Path | None:
 
 def _split(name: str) -> tuple[str, str] | None:
     """``"pkg:rel"`` -> ``("pkg", "rel")``, ``"rel"`` -> ``("bevlab", "rel")``; None for what cannot be a
-    name (an absolute path, ``..``, an empty part, a package that is not a dotted identifier)."""
+    name (an absolute path, ``..``, an empty part, a package that is not a dotted identifier).
+    """
     package, sep, rest = name.partition(":")
     if not sep:
         package, rest = PACKAGE, name
@@ -101,7 +102,8 @@ def find_config(name: str) -> Path | None:
 
 def resolve_config(value: str | Path) -> str:
     """``value`` itself when it is an existing file (or not a string), else the path of the shipped config it
-    names, else ``value`` unchanged (then the caller's own error names it)."""
+    names, else ``value`` unchanged (then the caller's own error names it).
+    """
     text = str(value)
     if Path(text).exists():
         return text
@@ -122,7 +124,8 @@ def resolve_config_args(args: Sequence[str]) -> list[str]:
 
 def suggestion(value: str) -> str | None:
     """For a config path that does not exist (``configs/quickstart.yaml`` outside a clone), the name of the
-    shipped config it likely means (``quickstart``), else None."""
+    shipped config it likely means (``quickstart``), else None.
+    """
     path = PurePosixPath(str(value).replace("\\", "/"))
     for start in range(len(path.parts)):
         name = PurePosixPath(*path.parts[start:]).as_posix()
@@ -133,7 +136,8 @@ def suggestion(value: str) -> str | None:
 
 def unresolved_hint(value: str) -> str | None:
     """Advice for a ``--config`` value that is neither a file nor a shipped config, or None: the shipped name
-    a missing path likely means, or why ``PACKAGE:NAME`` did not resolve (for the CLI's one-line error)."""
+    a missing path likely means, or why ``PACKAGE:NAME`` did not resolve (for the CLI's one-line error).
+    """
     name = suggestion(value)
     if name is not None:
         return f"a shipped config is called {name!r}: pass --config {name} ('bevlab configs' lists them)"

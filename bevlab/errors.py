@@ -45,7 +45,8 @@ class BEVLabError(ValueError):
 
 def user_message(err: BEVLabError) -> str:
     """The one-line text of ``err``; for an error re-raised by a DataLoader worker (whose text is the worker's
-    traceback), the original error's line."""
+    traceback), the original error's line.
+    """
     text = str(err)
     if "Original Traceback" in text:
         last = text.strip().splitlines()[-1]
@@ -59,7 +60,8 @@ def _rebuild(cls, what, path, field, hint):
 
 class ConfigError(BEVLabError):
     """A bad option value (found when the configuration is parsed or its classes are built, before any data
-    is read); ``field`` is the option's name."""
+    is read); ``field`` is the option's name.
+    """
 
 
 class DataError(BEVLabError):
@@ -68,18 +70,21 @@ class DataError(BEVLabError):
 
 class BadSampleError(DataError):
     """One training or evaluation sample cannot be loaded (a data module's ``on_bad_sample`` policy decides
-    whether that stops the run or skips the sample)."""
+    whether that stops the run or skips the sample).
+    """
 
 
 class WriteError(BEVLabError, OSError):
     """A file could not be written (disk full, no permission); nothing partial is left behind. Also an
-    ``OSError``, like the error it replaces."""
+    ``OSError``, like the error it replaces.
+    """
 
 
 class ComponentError(BEVLabError):
     """A component (often a plugin's class) that does not fit its extension point: its constructor does not
     take the arguments the network passes, or its first output breaks the contract (``bevlab.models.base``);
-    ``field`` is the option that chose it."""
+    ``field`` is the option that chose it.
+    """
 
 
 class NonFiniteLossError(BEVLabError):
@@ -149,7 +154,8 @@ def writable_folder(path: str | Path, option: str = "--out") -> Path:
 def os_error(err: OSError) -> BEVLabError:
     """The :class:`BEVLabError` of an ``OSError`` about a file (``err.filename``) that reached the ``bevlab``
     command: a :class:`WriteError` for errors of writing (permission, read-only, disk full), else a
-    :class:`DataError`."""
+    :class:`DataError`.
+    """
     path = err.filename
     if err.errno in (errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM):
         return WriteError(

@@ -113,7 +113,8 @@ def load_plugins(reload: bool = False) -> dict[str, LoadedPlugin]:
 
 def _failure(err: BaseException) -> str:
     """``"ExceptionType: first line"`` of a plugin's import failure (``sys.exit`` and ``KeyboardInterrupt``
-    at import included: a plugin must not end bevlab)."""
+    at import included: a plugin must not end bevlab).
+    """
     if isinstance(err, SystemExit):
         return f"SystemExit: the plugin called sys.exit({err.code!r}) while being imported"
     lines = [line.strip() for line in str(err).splitlines() if line.strip()]

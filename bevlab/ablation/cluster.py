@@ -84,7 +84,8 @@ def job_slot(cpus: int) -> Slot:
     """The slot of a job: the GPUs SLURM gave it (its ``CUDA_VISIBLE_DEVICES``, untouched), its CPUs, and
     ``SLURM_JOB_NAME=interactive`` for the runs' subprocesses, so that Lightning launches a run's DDP
     processes itself instead of waiting for ``srun`` tasks the job does not have (Lightning's documented
-    switch)."""
+    switch).
+    """
     threads = int(os.environ.get("SLURM_CPUS_PER_TASK", "0")) or cpus
     job = os.environ.get("SLURM_JOB_ID") or os.environ.get("SUBMITIT_LOCAL_JOB_ID") or "?"
     label = f"job {job} on {os.uname().nodename}"
@@ -93,7 +94,8 @@ def job_slot(cpus: int) -> Slot:
 
 class _Requeued:
     """submitit requeues a job that times out or is preempted when its callable has ``checkpoint``: the same
-    call again (the run continues from what its files say)."""
+    call again (the run continues from what its files say).
+    """
 
     def checkpoint(self, *args: Any, **kwargs: Any):
         from submitit.helpers import DelayedSubmission
@@ -103,7 +105,8 @@ class _Requeued:
 
 class RunJob(_Requeued):
     """A run's job: fit and every evaluation (:meth:`Runner.run_one`, continuing from ``last.ckpt`` when the
-    job was requeued). Returns the run's status."""
+    job was requeued). Returns the run's status.
+    """
 
     def __init__(self, run: Run, launcher: Sequence[str], test_launcher: Sequence[str], cpus: int) -> None:
         self.run, self.cpus = run, cpus
@@ -204,7 +207,8 @@ class SubmititBackend:
 
     def active(self, job_id: str) -> bool:
         """Whether the job is queued, running or requeued (an unknown SLURM job counts as active: it may not
-        have reached the accounting yet)."""
+        have reached the accounting yet).
+        """
         if self.options.cluster == "slurm":
             return not self.submitit.SlurmJob(self.folder, job_id).watcher.is_done(job_id, mode="force")
         paths = self.submitit.core.utils.JobPaths(self.folder, job_id)
@@ -243,7 +247,8 @@ def submit_grid(
     resume: bool,
 ) -> tuple[list[Run], list[Run]]:
     """Submit what is left of the grid; returns ``(submitted, still active)`` runs. ``OUT/jobs.json`` records
-    every run's last job."""
+    every run's last job.
+    """
     backend = SubmititBackend(out, options)
     record = _read_jobs(out) if resume else {}
     jobs: dict[str, Any] = record.setdefault("runs", {})

@@ -288,7 +288,8 @@ class _Context:
     def columns(self, table: Any) -> tuple[tuple[str, ...], dict[str, str]]:
         """``table: {columns: [...]}``: named columns (:data:`NAMED_COLUMNS`), dotted options of the runs'
         saved config (``model.init_args.aggregator``; ``init_args`` may be left out) shown under their own
-        name, or ``{header: option}``. Returns the headers and the option of each option column."""
+        name, or ``{header: option}``. Returns the headers and the option of each option column.
+        """
         if not isinstance(table, dict) or set(table) - {"columns"}:
             raise self.error(f"table must be {{columns: [...]}}, got {table!r}")
         headers: list[str] = []

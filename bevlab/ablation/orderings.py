@@ -177,7 +177,8 @@ def _points(value: float | None) -> str:
 
 def orderings_table(results: Sequence[ClaimResult]) -> str:
     """A markdown table: claim, pair, metric, paired difference (points, mean ± std over seeds), seeds,
-    verdict."""
+    verdict.
+    """
     lines = [
         "| claim | pair | metric | difference [points] | seeds | verdict |",
         "|:--|:--|:--|--:|:-:|:--|",

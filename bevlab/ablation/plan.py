@@ -85,7 +85,8 @@ class Run:
 
     def own_overlay_config(self) -> dict:
         """The runner's overlay: the seed, a TensorBoard logger writing into the run folder (so config.yaml
-        and checkpoints/ land there), no progress bar (the logs are files)."""
+        and checkpoints/ land there), no progress bar (the logs are files).
+        """
         root = str(self.dir.resolve())
         return {
             "seed_everything": self.seed,
@@ -125,7 +126,8 @@ class Run:
     # commands
     def fit_command(self, launcher: Sequence[str], resume_from: Path | None = None) -> list[str]:
         """``bevlab fit`` with the run's configs, plus the :class:`~bevlab.ablation.HeldOutSelection`
-        callback (appended to the configs' callbacks), which refuses to select on data the test reports."""
+        callback (appended to the configs' callbacks), which refuses to select on data the test reports.
+        """
         cmd = [*launcher, "-m", "bevlab", "fit"]
         for path in (*self.configs, self.own_overlay):
             cmd += ["--config", str(path)]
@@ -138,7 +140,8 @@ class Run:
     def test_command(self, evaluation: Evaluation, checkpoint: Path, launcher: Sequence[str]) -> list[str]:
         """``bevlab test`` with the run's saved config and checkpoint, single-process (exact numbers), results
         to ``eval/<name>/results.json``, no logger (the saved config.yaml of the test goes to the eval
-        folder)."""
+        folder).
+        """
         folder = self.eval_dir(evaluation).resolve()
         cmd = [*launcher, "-m", "bevlab", "test", "--config", str(self.saved_config.resolve())]
         if evaluation.config:
@@ -217,7 +220,8 @@ def evaluations(grid: Grid, row: Row) -> list[Evaluation]:
 
 def changes_nothing(saved_config: dict, fragment: dict) -> bool:
     """Whether ``fragment`` sets only values the saved config already has (then that evaluation equals the
-    main test and is not run again)."""
+    main test and is not run again).
+    """
     return deep_merge(saved_config, fragment) == saved_config
 
 

@@ -89,7 +89,8 @@ def _short(model: dict, option: str, default: str) -> str:
 
 def option_value(config: dict, option: str) -> Any:
     """The value of a dotted ``option`` of a saved config (``init_args`` may be left out: ``model.aggregator.
-    hidden``); a component as its class name, None when the config does not have it."""
+    hidden``); a component as its class name, None when the config does not have it.
+    """
     node: Any = config
     for key in option.split("."):
         if isinstance(node, dict) and key not in node and isinstance(node.get("init_args"), dict):
@@ -109,7 +110,8 @@ COLUMN_KEYS = {"Aggregator": "aggregator", "Image branch": "image_branch", "Deco
 def components(config: dict) -> dict[str, Any]:
     """The components of a run from its saved ``config.yaml`` (as a dict): Image, BEV, Temp, Post (bools),
     Backbone (label), BEV loss (whether a BEV-space loss trains the network: not in the paper's Img rows), the
-    class names of the aggregator, image branch and decoder, and the settings a reader of the table needs."""
+    class names of the aggregator, image branch and decoder, and the settings a reader of the table needs.
+    """
     model = (config.get("model") or {}).get("init_args") or {}
     data = (config.get("data") or {}).get("init_args") or {}
     aggregator = _class(model.get("aggregator")) or "bevlab.models.MaskedMax"
@@ -152,7 +154,8 @@ def collect(runs: Sequence[Run], options: Mapping[str, str] | None = None) -> tu
     """``(records, sweep_records)``: one record per run (main test) and one per run and sweep point.
 
     ``options`` (header -> dotted option, a grid's option columns) adds those values of each run's saved
-    config to its record."""
+    config to its record.
+    """
     records, sweep_records = [], []
     for run in runs:
         status = read_status(run)
@@ -221,7 +224,8 @@ def _csv_value(v: Any) -> Any:
 # tables
 def mean_columns(records: Sequence[dict]) -> list[str]:
     """The paper's means for the class setting: 4-Mean and 7-Mean (static), the dataset's class mean for
-    static+object (``14-Mean`` on nuScenes, ``Argoverse-8-Mean``), else the mean over the classes."""
+    static+object (``14-Mean`` on nuScenes, ``Argoverse-8-Mean``), else the mean over the classes.
+    """
     keys = {k for r in records for k in r}
     if "7-Mean" in keys:
         return ["4-Mean", "7-Mean"]
@@ -260,7 +264,8 @@ def component_table(
     records: Sequence[dict], rows: Sequence[str], columns: Sequence[str], setting: str
 ) -> str:
     """A markdown table: one line per grid row (mean ± std over its seeds), component columns, per-class IoU
-    and the means, in percent; the best value of every column in bold."""
+    and the means, in percent; the best value of every column in bold.
+    """
     prefix = "" if setting == "visible" else "fov/"
     classes = _class_names(records)
     metrics = [f"{prefix}iou/{c}" for c in classes] + [f"{prefix}{m}" for m in mean_columns(records)]
@@ -323,7 +328,8 @@ def sweep_table(sweep_records: Sequence[dict], sweep: str, metric: str) -> str:
 
 def plot_sweeps(path: Path, grid: Grid, sweep_records: Sequence[dict], metric: str) -> Path | None:
     """One panel per sweep: ``metric`` (percent) against the sweep's x, a line per row, std over seeds as
-    error bars (the paper's Fig. "ablation")."""
+    error bars (the paper's Fig. "ablation").
+    """
     sweeps = [
         s for s in grid.sweeps if any(r["sweep"] == s.name and r["status"] == "done" for r in sweep_records)
     ]
@@ -440,7 +446,8 @@ def write_markdown(
 
 def write_report(out: Path, grid: Grid, runs: Sequence[Run], command: str) -> dict[str, Path]:
     """Collect every run and write results.csv, sweeps.csv (when the grid has sweeps), sweeps.png and
-    results.md into ``out``."""
+    results.md into ``out``.
+    """
     records, sweep_records = collect(runs, grid.column_options)
     files = {"results.csv": write_csv(out / "results.csv", records)}
     plot = None

@@ -128,7 +128,8 @@ def _submit(
 @contextlib.contextmanager
 def _sigterm_as_interrupt():
     """SIGTERM (kill, SLURM's time limit) stops the grid like Ctrl-C: running subprocesses are terminated and
-    ``--resume`` continues their runs later."""
+    ``--resume`` continues their runs later.
+    """
     if threading.current_thread() is not threading.main_thread():
         yield
         return

@@ -44,7 +44,8 @@ class GridRunError(RuntimeError):
 @dataclass(frozen=True)
 class Slot:
     """What one of the K concurrent runs sees: its GPUs (None: CPU, or what the environment gives, e.g. a
-    cluster job's), its CPU threads and further environment variables."""
+    cluster job's), its CPU threads and further environment variables.
+    """
 
     index: int
     gpus: tuple[str, ...] | None
@@ -83,7 +84,8 @@ def visible_gpus() -> list[str]:
 
 def make_slots(parallel: int, gpus: Sequence[str] | None = None, cores: int | None = None) -> list[Slot]:
     """``parallel`` slots: an equal share of the visible GPUs each (one per run with one GPU per slot), and of
-    the CPU cores (``OMP_NUM_THREADS``)."""
+    the CPU cores (``OMP_NUM_THREADS``).
+    """
     if parallel < 1:
         raise GridRunError(f"--parallel must be >= 1, got {parallel}")
     gpus = visible_gpus() if gpus is None else list(gpus)
@@ -99,7 +101,8 @@ def make_slots(parallel: int, gpus: Sequence[str] | None = None, cores: int | No
 
 def error_summary(log_file: Path, returncode: int) -> str:
     """The last error of a subprocess log: a Python exception line, or an argument error (jsonargparse) with
-    its most specific (most indented) detail line; else the log's last lines."""
+    its most specific (most indented) detail line; else the log's last lines.
+    """
     try:
         lines = [ln.rstrip() for ln in log_file.read_text(errors="replace").splitlines() if ln.strip()]
     except OSError:
@@ -123,7 +126,8 @@ def error_summary(log_file: Path, returncode: int) -> str:
 
 def best_checkpoint(folder: Path) -> Path:
     """The best checkpoint ModelCheckpoint recorded (read from ``last.ckpt`` or the newest checkpoint's
-    callback state), else that newest checkpoint itself."""
+    callback state), else that newest checkpoint itself.
+    """
     import torch
 
     files = sorted(folder.glob("*.ckpt"), key=lambda p: p.stat().st_mtime)
@@ -195,7 +199,8 @@ class Runner:
 
     def stop(self) -> None:
         """Stop: queued runs do not start, running subprocesses are terminated (their runs stay unfinished
-        and ``--resume`` continues them)."""
+        and ``--resume`` continues them).
+        """
         self._stop.set()
         with self._lock:
             procs = [p for p in self._procs if p.poll() is None]
@@ -210,7 +215,8 @@ class Runner:
     # -------------------------------------------------------------------------------------------- a run
     def run_safely(self, run: Run, slot: Slot) -> dict:
         """:meth:`run_one`, with an unexpected error recorded in the run's status instead of raised (one
-        broken run must not stop the grid)."""
+        broken run must not stop the grid).
+        """
         try:
             return self.run_one(run, slot)
         except Exception as err:  # noqa: BLE001

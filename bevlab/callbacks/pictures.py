@@ -1,5 +1,6 @@
 """``ValidationPictures``: drawings of the first validation samples of every epoch, to the loggers that take
-images (TensorBoard, Weights & Biases, MLflow), else as PNG files in the run's folder."""
+images (TensorBoard, Weights & Biases, MLflow), else as PNG files in the run's folder.
+"""
 
 from __future__ import annotations
 

@@ -1,5 +1,6 @@
 """``StoppedEarlyNotice``: say when training stopped before the steps it planned (a ``max_time`` guard,
-early stopping, any callback that set ``trainer.should_stop``), and how to continue it."""
+early stopping, any callback that set ``trainer.should_stop``), and how to continue it.
+"""
 
 from __future__ import annotations
 
@@ -87,7 +88,8 @@ class StoppedEarlyNotice(Callback):
 
 def continue_command(args: Sequence[str], checkpoint: str, lift_max_time: bool = False) -> str:
     """``bevlab <args>`` that continues a run from ``checkpoint`` (any ``--ckpt_path`` of ``args`` replaced;
-    with ``lift_max_time``, the time guard removed: the timer's elapsed time is in the checkpoint)."""
+    with ``lift_max_time``, the time guard removed: the timer's elapsed time is in the checkpoint).
+    """
     kept: list[str] = []
     skip = False
     for arg in args:

@@ -132,7 +132,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def fail(message: str, err: BaseException | None = None) -> int:
     """Print ``bevlab: error: <message>`` (one line; with ``BEVLAB_DEBUG=1`` after ``err``'s traceback) and
-    return the exit code of user errors."""
+    return the exit code of user errors.
+    """
     if err is not None:
         _debug_traceback(err)
     print(f"bevlab: error: {' '.join(message.split())}", file=sys.stderr)

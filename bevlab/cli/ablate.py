@@ -99,7 +99,8 @@ def build_parser() -> CommandParser:
 
 def cluster_options(cfg):
     """The submitit backend's options (:class:`~bevlab.ablation.cluster.ClusterOptions`), or None for the
-    local backend."""
+    local backend.
+    """
     if cfg.backend == "local":
         return None
     from bevlab.ablation.cluster import ClusterOptions

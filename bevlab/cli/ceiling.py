@@ -77,7 +77,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def load_setting(configs: Sequence[str], overrides: Sequence[str] = (), label_stride: int = 1):
     """``(task, datamodule)`` built from ``configs`` and ``overrides`` as ``bevlab fit`` builds them, with a
-    stand-in backbone and no trainer; ``label_stride`` (> 0) sets the data's ``image_label_stride``."""
+    stand-in backbone and no trainer; ``label_stride`` (> 0) sets the data's ``image_label_stride``.
+    """
     from bevlab.cli.lightning import BEVLabCLI, run_lightning_cli
     from bevlab.evaluation.oracle import _NoBackbone
     from bevlab.models.base import Backbone

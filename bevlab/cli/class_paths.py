@@ -64,7 +64,8 @@ def _load(path: Path) -> Any:
 
 def given_config(args: Sequence[str], cwd: str | Path = ".") -> tuple[dict, dict[tuple[str, ...], str]]:
     """The configuration that ``args`` (a LightningCLI command line run in ``cwd``) composes, merged in
-    order, and the source of every value (keyed by the option path without ``init_args``)."""
+    order, and the source of every value (keyed by the option path without ``init_args``).
+    """
     cwd = Path(cwd)
     tree: dict = {}
     sources: dict[tuple[str, ...], str] = {}
@@ -144,7 +145,8 @@ def _all_subclasses(base: type) -> list[type]:
 
 def _component_base(hint: Any, bases: Sequence[type]) -> type | None:
     """The class a component option is typed with (``X``, ``X | None``, ``Callable[..., X]``), when it is one
-    of ``bases`` or a subclass of one."""
+    of ``bases`` or a subclass of one.
+    """
     if isinstance(hint, type):
         return hint if any(issubclass(hint, b) for b in bases) else None
     for arg in reversed(typing.get_args(hint)):  # Callable[[args], X]: the return type is last

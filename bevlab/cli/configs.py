@@ -1,5 +1,6 @@
 """``bevlab configs``: the shipped config files (bevlab's and the plugins' overlays), by the names that
-``--config`` takes; print one, or copy them out to edit (see :mod:`bevlab.config_files`)."""
+``--config`` takes; print one, or copy them out to edit (see :mod:`bevlab.config_files`).
+"""
 
 from __future__ import annotations
 

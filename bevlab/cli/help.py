@@ -10,7 +10,8 @@ from jsonargparse import DefaultHelpFormatter
 class HelpFormatter(DefaultHelpFormatter):
     """jsonargparse's help without its ``(default: ...)`` where that misleads: after an on/off flag (the
     default of ``--no-progress`` is its destination's, ``True``, the opposite of what the flag says) and
-    after a help text that already states the default in words."""
+    after a help text that already states the default in words.
+    """
 
     def _get_help_string(self, action: Action) -> str:
         text = super()._get_help_string(action)

@@ -85,7 +85,8 @@ COMPONENT_ROOTS: dict[str, type] = {"model": L.LightningModule, "data": BEVDataM
 class BEVLabArgumentParser(OneLineErrors, LightningArgumentParser):
     """LightningCLI's parser with one clear message (exit code 2) for a ``class_path`` that no installed
     package provides or whose short name several packages share, instead of jsonargparse's nested union
-    error; other parse errors are one line too (:class:`~bevlab.cli.parsing.OneLineErrors`)."""
+    error; other parse errors are one line too (:class:`~bevlab.cli.parsing.OneLineErrors`).
+    """
 
     invocation: tuple[list[str], str] | None = None
     """The command line and working directory of the parse (jsonargparse changes directory into the config
@@ -111,7 +112,8 @@ class BEVLabArgumentParser(OneLineErrors, LightningArgumentParser):
 class BEVLabSaveConfig(SaveConfigCallback):
     """LightningCLI's ``config.yaml`` in the run's folder, but none from ``validate``/``test``/``predict``
     when the run has no folder of its own (no logger and no ``--trainer.default_root_dir``: it would land
-    in the working directory)."""
+    in the working directory).
+    """
 
     def setup(self, trainer: L.Trainer, pl_module: L.LightningModule, stage: str) -> None:
         from bevlab.callbacks import run_folder
@@ -153,7 +155,8 @@ class BEVLabCLI(LightningCLI):
     ) -> LightningArgumentParser:
         """Lightning's subcommand parser; ``validate``/``test`` default to ``--verbose false``: the console
         gets one IoU table, bevlab's (``IoUTable``), not also Lightning's list of the same metrics as
-        fractions (``--verbose true`` brings it back)."""
+        fractions (``--verbose true`` brings it back).
+        """
         parser = super()._prepare_subcommand_parser(klass, subcommand, **kwargs)
         if subcommand in ("validate", "test"):
             parser.set_defaults(verbose=False)
@@ -224,7 +227,8 @@ class BEVLabCLI(LightningCLI):
     def _run_subcommand(self, subcommand: str) -> None:
         """Lightning's subcommand; Ctrl-C (which Lightning turns into ``sys.exit(1)`` after its own line)
         becomes a :class:`KeyboardInterrupt` whose text says where the last checkpoint is and the command
-        that resumes from it."""
+        that resumes from it.
+        """
         import signal
 
         handler = signal.getsignal(signal.SIGINT)
@@ -257,7 +261,8 @@ class BEVLabCLI(LightningCLI):
     def instantiate_classes(self) -> None:
         """Build the components; a :class:`~bevlab.errors.BEVLabError` raised by one of them (jsonargparse
         wraps it in its own ``ValueError``) comes out again with the full option name
-        (``data.init_args.X``)."""
+        (``data.init_args.X``).
+        """
         try:
             super().instantiate_classes()
         except ValueError as err:
@@ -269,7 +274,8 @@ class BEVLabCLI(LightningCLI):
     def _check_checkpoint(self) -> None:
         """``--ckpt_path``: refuse a file that is not a checkpoint (missing, a folder, truncated, random
         bytes) and a checkpoint whose class list, grid or network differ from the configured ones, before any
-        data is read (otherwise the run fails later with a traceback deep in torch)."""
+        data is read (otherwise the run fails later with a traceback deep in torch).
+        """
         ckpt = self.config.get(self.subcommand, {}).get("ckpt_path") if self.subcommand else None
         if not ckpt or str(ckpt) in LIGHTNING_CKPT_NAMES:
             return
@@ -293,7 +299,8 @@ def check_checkpoint_layout(ckpt: Path, model: L.LightningModule) -> None:
     """Raise a :class:`~bevlab.errors.BEVLabError` (option ``--ckpt_path``) when ``ckpt`` is not a readable
     checkpoint, when its ``class_names`` or ``grid`` hyperparameters differ from ``model``'s (which the CLI
     linked from the data module), or when its weights do not fit ``model`` (naming the options that
-    differ)."""
+    differ).
+    """
     from bevlab.inference.checkpoint import check_weights_fit, read_checkpoint
 
     content = read_checkpoint(ckpt, "--ckpt_path")
@@ -335,7 +342,8 @@ def _user_error(err: BaseException) -> BEVLabError | None:
 def _with_component(err: BEVLabError) -> BEVLabError:
     """``err`` with its field prefixed by the component that raised it (``data.init_args.``, ``model.``) when
     the field is one of the component's options (a name); a field of a file (``sample_data 'x': width``,
-    ``scenes.scene-1.CAM_FRONT.samples``) is kept."""
+    ``scenes.scene-1.CAM_FRONT.samples``) is kept.
+    """
     if err.field is not None and not err.field.isidentifier():
         return err
     if err.field is None and err.path is not None:
@@ -374,7 +382,8 @@ def _numbers_named(tree: Any, keys: Sequence[str], prefix: str = "") -> list[tup
 
 def resume_hint(trainer: L.Trainer, subcommand: str, argv: Sequence[str]) -> str:
     """What an interrupted ``subcommand`` tells the user: for ``fit``, the last checkpoint written and the
-    command line that resumes from it (``argv`` with ``--ckpt_path`` replaced)."""
+    command line that resumes from it (``argv`` with ``--ckpt_path`` replaced).
+    """
     import shlex
 
     where = f"stopped at epoch {trainer.current_epoch}, step {trainer.global_step}"

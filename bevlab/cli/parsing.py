@@ -32,7 +32,8 @@ _NOISE = (
 
 def condense(message: str) -> str:
     """jsonargparse's multi-line parse error as one line: its substance (the key, what was expected, the
-    value given), without the union bookkeeping."""
+    value given), without the union bookkeeping.
+    """
     parts = []
     for line in message.splitlines():
         line = line.strip()
@@ -50,7 +51,8 @@ def help_command(parser: ArgumentParser) -> str:
 
 class OneLineErrors:
     """Mixin for jsonargparse parsers: a parse error is one line ``bevlab: error: <message> ('bevlab X --help'
-    lists the options)`` and exit code 2 (with ``BEVLAB_DEBUG=1`` jsonargparse's full message follows)."""
+    lists the options)`` and exit code 2 (with ``BEVLAB_DEBUG=1`` jsonargparse's full message follows).
+    """
 
     exit_on_error: bool
 
@@ -69,7 +71,8 @@ class OneLineErrors:
 
 class CommandParser(OneLineErrors, ArgumentParser):
     """The parser of bevlab's own commands (``prepare``, ``synth``, ``viz``, ``ablate``, ``plugins``), with
-    :class:`~bevlab.cli.help.HelpFormatter`'s help (no misleading ``(default: ...)`` after flags)."""
+    :class:`~bevlab.cli.help.HelpFormatter`'s help (no misleading ``(default: ...)`` after flags).
+    """
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         from bevlab.cli.help import HelpFormatter
@@ -88,7 +91,8 @@ COMPONENT_OPTIONS = ("--trainer", "--model", "--data", "--optimizer", "--lr_sche
 
 def config_files(args: Sequence[str]) -> list[tuple[str, str]]:
     """``(option, value)`` of every config file a LightningCLI command line names: each ``--config`` (which
-    must exist), and a component option whose value names a ``.yaml``/``.yml``/``.json`` file."""
+    must exist), and a component option whose value names a ``.yaml``/``.yml``/``.json`` file.
+    """
     found = []
     for i, arg in enumerate(args):
         option, eq, value = arg.partition("=")
@@ -105,7 +109,8 @@ def config_files(args: Sequence[str]) -> list[tuple[str, str]]:
 
 def check_config_file(path: str | Path, option: str = "--config", cwd: str | Path | None = None) -> Any:
     """The content of a config file, or a :class:`ConfigError` naming the file (and line, column) when it is
-    missing, not a file, not valid YAML, empty or not a mapping of options."""
+    missing, not a file, not valid YAML, empty or not a mapping of options.
+    """
     import yaml
 
     shown = Path(path)

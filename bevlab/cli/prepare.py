@@ -182,7 +182,8 @@ def build_parser(chosen: str | None = None) -> tuple[ArgumentParser, dict[str, s
 
 def main(argv: list[str]) -> int:
     """Run ``bevlab prepare <dataset>``; errors are :class:`~bevlab.errors.BEVLabError` (printed by
-    :func:`bevlab.cli.main`)."""
+    :func:`bevlab.cli.main`).
+    """
     from bevlab.errors import BEVLabError, ConfigError, writable_folder
 
     chosen = next((a for a in argv if not a.startswith("-")), None)

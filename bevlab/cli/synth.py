@@ -69,7 +69,8 @@ def build_parser() -> CommandParser:
 
 def main(argv: list[str]) -> int:
     """Run ``bevlab synth``; errors are :class:`~bevlab.errors.BEVLabError` (:func:`bevlab.cli.main` prints
-    them)."""
+    them).
+    """
     cfg = build_parser().parse_args(argv)
     from bevlab.data.synth import generate
     from bevlab.errors import writable_folder

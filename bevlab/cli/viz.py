@@ -182,6 +182,7 @@ def run(cfg) -> int:
 
 def main(argv: list[str]) -> int:
     """Run ``bevlab viz``; errors are :class:`~bevlab.errors.BEVLabError` (:func:`bevlab.cli.main` prints
-    them)."""
+    them).
+    """
     cfg = build_parser().parse_args(argv)
     return run(cfg)

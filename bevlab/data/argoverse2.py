@@ -156,7 +156,8 @@ class Argoverse2DataModule(ClipDataModule):
     def prepare_data(self) -> None:
         """Generate the built-in synthetic world and its labels when they are the default and missing (the
         trainer calls this on one process per node, the ``bevlab`` CLI before it builds the model; runs
-        sharing the data home wait for each other)."""
+        sharing the data home wait for each other).
+        """
         if not self.is_default_synthetic or self._synthetic_ready():
             return
         with data_lock(self.root):
@@ -193,7 +194,8 @@ class Argoverse2DataModule(ClipDataModule):
     def _require_data(self) -> None:
         """``setup`` and ``class_frequencies`` read what exists and never generate: the built-in world before
         ``prepare_data`` made it, or a relative root that is only in the working directory, is a
-        :class:`DataError` saying what to do."""
+        :class:`DataError` saying what to do.
+        """
         if self.is_default_synthetic and not self._synthetic_ready():
             synth = DEFAULT_SYNTH
             h, w = synth["image_size"]
@@ -291,7 +293,8 @@ class Argoverse2DataModule(ClipDataModule):
 
     def has_test_split(self) -> bool:
         """Whether the test stage has its own logs (a labelled ``test`` folder, or ``test_logs``), rather than
-        reporting the val split."""
+        reporting the val split.
+        """
         return self.logs["test"] is not None or read_manifest(self.labels_dir / "test") is not None
 
     def _split_details(self) -> list[str]:
@@ -300,7 +303,8 @@ class Argoverse2DataModule(ClipDataModule):
     # statistics
     def class_frequencies(self) -> dict[str, float]:
         """Positive fraction of each of ``class_names`` on the training logs (for focal-loss alpha), from the
-        train label folder's ``stats.json``."""
+        train label folder's ``stats.json``.
+        """
         if self._frequencies is None:
             self._require_data()
             logs, _ = self._stage_logs("train")

@@ -82,7 +82,8 @@ def check_label_manifest(
     layout: LabelLayout = NUSCENES_LAYOUT,
 ) -> Manifest:
     """The manifest of a ``bevlab prepare`` folder, checked against what a data module reads from it; errors
-    name the folder and end with the ``command`` that makes fitting labels."""
+    name the folder and end with the ``command`` that makes fitting labels.
+    """
     manifest = read_manifest(folder)
     path = folder / MANIFEST
     todo = f"run '{command}'"
@@ -117,7 +118,8 @@ def check_label_manifest(
 
 class ClipDataModule(BEVDataModule, metaclass=ABCMeta):
     """Shared options and loaders of the clip data modules (see :class:`~bevlab.data.NuScenesDataModule` for
-    the meaning of each option)."""
+    the meaning of each option).
+    """
 
     layout: LabelLayout = NUSCENES_LAYOUT
 
@@ -174,7 +176,8 @@ class ClipDataModule(BEVDataModule, metaclass=ABCMeta):
     @abstractmethod
     def setup(self, stage: str | None = None) -> None:
         """Index the frames and fill ``self._datasets`` (``train``, ``val``, ``test``: :class:`ClipDataset`;
-        ``test`` may be the same object as ``val`` when the data has no separate test scenes)."""
+        ``test`` may be the same object as ``val`` when the data has no separate test scenes).
+        """
 
     @abstractmethod
     def class_frequencies(self) -> dict[str, float]:
@@ -203,7 +206,8 @@ class ClipDataModule(BEVDataModule, metaclass=ABCMeta):
 
     def split_description(self, stage: str) -> str:
         """``test (NuScenesDataModule, split=synthetic: 5 scenes)``; a test stage that is the val split says
-        ``test = val (...)``."""
+        ``test = val (...)``.
+        """
         scenes = self.stage_scenes(stage)
         shared = stage == "test" and self.dataset("test") is self.dataset("val")
         details = ", ".join([type(self).__name__, *self._split_details()])
@@ -212,13 +216,15 @@ class ClipDataModule(BEVDataModule, metaclass=ABCMeta):
 
     def _split_details(self) -> list[str]:
         """Words that identify the data of the splits (dataset version, split name), for
-        :meth:`split_description`."""
+        :meth:`split_description`.
+        """
         return []
 
     def _loader(self, stage: str, shuffle: bool) -> DataLoader:
         """Training: shuffled by (torch's seed, epoch), so that resuming at an epoch continues with the same
         data; evaluation: in scene order, each clip once over all processes (see
-        :mod:`bevlab.data.distributed`)."""
+        :mod:`bevlab.data.distributed`).
+        """
         dataset = self.dataset(stage)
         trainer = getattr(self, "trainer", None)
         if shuffle:
@@ -256,7 +262,8 @@ class ClipDataModule(BEVDataModule, metaclass=ABCMeta):
     def stats_frequencies(self, labels: Path, scenes: Iterable[str], camera: str) -> dict[str, float]:
         """Positive fraction of each of ``class_names`` summed over ``scenes`` of a label folder's
         ``stats.json`` (static classes on visible cells, objects on PON's non-ignored cells, occlusion on FOV
-        cells)."""
+        cells).
+        """
         total = total_stats(read_stats(labels), scenes, camera)
         if total.samples == 0:
             raise DataError(

@@ -138,7 +138,8 @@ class ClipDataset(Dataset):
 
         A sample that cannot be loaded (:class:`~bevlab.errors.BadSampleError`) raises
         (``on_bad_sample="fail"``) or is replaced by the next good one with a warning; then the sample's
-        ``skipped`` entry counts the bad samples it replaces (the task sums them per epoch)."""
+        ``skipped`` entry counts the bad samples it replaces (the task sums them per epoch).
+        """
         if isinstance(index, tuple):
             index, seed = index
             with torch.random.fork_rng(devices=[]):
@@ -164,7 +165,8 @@ class ClipDataset(Dataset):
 
     def load(self, index: int) -> dict:
         """The clip of ``index``; raises :class:`~bevlab.errors.BadSampleError` naming a file that cannot be
-        read."""
+        read.
+        """
         s, ref = self.items[index]
         name = self.names[s]
         frames = self.scenes[name]

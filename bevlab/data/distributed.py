@@ -52,7 +52,8 @@ def eval_sampler(trainer: Any, dataset: Sized, stage: str) -> Sampler | None:
 
 def shared_seed(trainer: Any, seed: int) -> int:
     """Rank 0's ``seed`` on every process (a collective call with several processes; ``seed`` itself with
-    one)."""
+    one).
+    """
     if process_share(trainer) is None:
         return int(seed)
     return int(trainer.strategy.broadcast(int(seed), src=0))

@@ -34,7 +34,8 @@ def data_home() -> Path:
 
 def is_cwd_relative(path: str | os.PathLike) -> bool:
     """True for a relative path written as ``./x``, ``../x``, ``.`` or ``..`` (relative to the working
-    directory by the rule above). Only the text tells: ``Path("./x")`` is already ``x``."""
+    directory by the rule above). Only the text tells: ``Path("./x")`` is already ``x``.
+    """
     text = os.fspath(path)
     seps = (os.sep, os.altsep) if os.altsep else (os.sep,)
     return text in (".", "..") or any(text.startswith(f"{dots}{sep}") for dots in (".", "..") for sep in seps)
@@ -42,7 +43,8 @@ def is_cwd_relative(path: str | os.PathLike) -> bool:
 
 def data_path(path: str | os.PathLike) -> Path:
     """The absolute path of a data path by bevlab's rule (module docstring): absolute or ``~`` as it is,
-    ``./``/``../`` under the working directory, anything else under :func:`data_home`."""
+    ``./``/``../`` under the working directory, anything else under :func:`data_home`.
+    """
     expanded = Path(os.fspath(path)).expanduser()
     if expanded.is_absolute():
         return expanded
@@ -54,7 +56,8 @@ def data_path(path: str | os.PathLike) -> Path:
 def not_in_data_home(text: str | os.PathLike, resolved: Path, field: str) -> None:
     """Raise a :class:`~bevlab.errors.DataError` when the data path ``text`` (an option's value, resolved to
     ``resolved``) does not exist in the data home but does in the working directory, where bevlab looked
-    before it had a data home: the message says how to use that folder."""
+    before it had a data home: the message says how to use that folder.
+    """
     from bevlab.errors import DataError
 
     raw = os.fspath(text)
@@ -72,7 +75,8 @@ def not_in_data_home(text: str | os.PathLike, resolved: Path, field: str) -> Non
 
 def data_lock(folder: str | os.PathLike, timeout: float = -1):
     """An inter-process lock (``filelock.FileLock`` on ``<folder>.lock``) held while bevlab makes ``folder``
-    on first use, so that runs started at the same time on one data home do not write it twice."""
+    on first use, so that runs started at the same time on one data home do not write it twice.
+    """
     from filelock import FileLock
 
     folder = Path(folder)

@@ -96,7 +96,8 @@ def _corrupt(path: str) -> BadSampleError:
 
 def _reduced_flag(image_hw: tuple[int, int], size_hw: tuple[int, int]) -> int:
     """The OpenCV flag that decodes a JPEG of ``image_hw`` at 1/2, 1/4 or 1/8 scale when that still exceeds
-    ``size_hw`` (and divides the size exactly)."""
+    ``size_hw`` (and divides the size exactly).
+    """
     h, w = image_hw
     reduced = (
         (8, cv2.IMREAD_REDUCED_COLOR_8),
@@ -113,7 +114,8 @@ def undistort(
     image: np.ndarray, intrinsics: np.ndarray, distortion: tuple[float, float, float]
 ) -> np.ndarray:
     """The pinhole image of the same ``intrinsics`` and size from a radially distorted one
-    (``x_d = x (1 + k1 r^2 + k2 r^4 + k3 r^6)`` in normalised coordinates, Argoverse 2's model), bilinear."""
+    (``x_d = x (1 + k1 r^2 + k2 r^4 + k3 r^6)`` in normalised coordinates, Argoverse 2's model), bilinear.
+    """
     k1, k2, k3 = (float(v) for v in distortion)
     if k1 == k2 == k3 == 0.0:
         return image
@@ -122,7 +124,8 @@ def undistort(
 
 def check_image_size(path: str, actual_hw: tuple[int, int], calibrated_hw: tuple[int, int]) -> None:
     """Warn (once per pair of sizes) when an image is a resized copy of its calibrated size; raise a
-    :class:`BadSampleError` when its aspect ratio differs (K would not match it)."""
+    :class:`BadSampleError` when its aspect ratio differs (K would not match it).
+    """
     if tuple(actual_hw) == tuple(calibrated_hw):
         return
     (ah, aw), (ch, cw) = actual_hw, calibrated_hw

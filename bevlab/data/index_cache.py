@@ -32,7 +32,8 @@ INDEX_FORMAT = 1
 @dataclass
 class CameraIndex:
     """What ``setup`` needs of the tables: the sensors' channels, every scene's name and the camera keyframes
-    of the scenes indexed so far."""
+    of the scenes indexed so far.
+    """
 
     channels: list[str]
     scene_names: list[str]

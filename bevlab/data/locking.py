@@ -31,7 +31,8 @@ _held: dict[str, int] = {}
 def exclusive_folder(folder: str | Path, command: str) -> Iterator[Path]:
     """Create ``folder`` if needed and hold an exclusive lock on it; a :class:`~bevlab.errors.WriteError`
     when another process holds it (where the file system cannot lock, e.g. some network file systems, the
-    folder is used unlocked with a debug message)."""
+    folder is used unlocked with a debug message).
+    """
     import fcntl
 
     folder = Path(folder)
@@ -73,7 +74,8 @@ def exclusive_folder(folder: str | Path, command: str) -> Iterator[Path]:
 
 def locked_output(parameter: str, command: str) -> Callable[[F], F]:
     """Decorate a function that writes into the folder given as its argument ``parameter``: the folder is
-    held with :func:`exclusive_folder` while the function runs."""
+    held with :func:`exclusive_folder` while the function runs.
+    """
 
     def decorate(fn: F) -> F:
         signature = inspect.signature(fn)

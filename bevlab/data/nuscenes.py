@@ -74,7 +74,8 @@ def index_scenes(nusc, camera: str, scenes: Sequence[str]) -> dict[str, list[Fra
 
 def hold_out(train: Sequence[str], count: int) -> tuple[list[str], list[str]]:
     """``(kept, held)``: ``count`` of the ``train`` scene names, evenly spread over their sorted order, held
-    out (deterministic: the same names give the same split)."""
+    out (deterministic: the same names give the same split).
+    """
     names = sorted(train)
     if not 0 < count < len(names):
         raise ConfigError(
@@ -210,7 +211,8 @@ class NuScenesDataModule(ClipDataModule):
     def prepare_data(self) -> None:
         """Generate the built-in synthetic world and its labels when they are the default and missing (the
         trainer calls this on one process per node, the ``bevlab`` CLI before it builds the model; runs
-        sharing the data home wait for each other)."""
+        sharing the data home wait for each other).
+        """
         if not self.is_default_synthetic or self._synthetic_ready():
             return
         with data_lock(self.dataroot):
@@ -240,7 +242,8 @@ class NuScenesDataModule(ClipDataModule):
     def _require_data(self) -> None:
         """``setup`` and ``class_frequencies`` read what exists and never generate: the built-in world before
         ``prepare_data`` made it, or a relative dataroot that is only in the working directory, is a
-        :class:`DataError` saying what to do."""
+        :class:`DataError` saying what to do.
+        """
         if self.is_default_synthetic and not self._synthetic_ready():
             raise DataError(
                 "the built-in synthetic world and its labels are not there yet",
@@ -390,7 +393,8 @@ class NuScenesDataModule(ClipDataModule):
     def _camera_index(self) -> tuple[dict[str, list[str]], dict[str, list[FrameRecord]]]:
         """The split's scenes and their camera keyframes: from the index cache (``bevlab.data.index_cache``)
         when it holds them, else from the tables (loaded once, then cached). Only this compact index outlives
-        ``setup``: neither the devkit object nor the tables reach the datasets (or the DataLoader workers)."""
+        ``setup``: neither the devkit object nor the tables reach the datasets (or the DataLoader workers).
+        """
         from bevlab.data.index_cache import CameraIndex, cache_path, read_index, write_index
         from bevlab.data.nuscenes_records import load_nuscenes
 

@@ -46,7 +46,8 @@ def path_under(root: str | Path, value: Any, *, source: str | Path, field: str) 
 def file_key(value: Any, *, source: str | Path, field: str) -> str:
     """``value`` when it can name a file inside a folder (a label's key): a non-empty string whose
     ``/``-separated parts are names (not empty, ``.`` or ``..``, no NUL or backslash), not an absolute path.
-    Otherwise a :class:`DataError` (a token such as ``../../x`` would write outside the label folder)."""
+    Otherwise a :class:`DataError` (a token such as ``../../x`` would write outside the label folder).
+    """
     bad = not isinstance(value, str) or not value or "\0" in value or "\\" in value or value.startswith("/")
     if not bad:
         bad = any(part in ("", ".", "..") for part in value.split("/"))
@@ -60,7 +61,8 @@ def file_key(value: Any, *, source: str | Path, field: str) -> str:
 
 def image_side(value: Any, *, source: str | Path, field: str) -> int:
     """A width or height in pixels: a whole number in ``1 .. MAX_IMAGE_SIDE``; NaN, 0, negative, fractional
-    or absurd values are a :class:`DataError` (they would scale K wrongly, silently)."""
+    or absurd values are a :class:`DataError` (they would scale K wrongly, silently).
+    """
     ok = isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value)
     if not ok or value != int(value) or not 1 <= value <= MAX_IMAGE_SIDE:
         raise DataError(
@@ -72,7 +74,8 @@ def image_side(value: Any, *, source: str | Path, field: str) -> int:
 
 def record_field(record: Any, name: str, *, source: str | Path, what: str) -> Any:
     """``record[name]``; a record that is not a mapping or lacks the field is a :class:`DataError` naming the
-    record (``what``, e.g. ``sample_data '<token>'``) and the field."""
+    record (``what``, e.g. ``sample_data '<token>'``) and the field.
+    """
     if not isinstance(record, dict):
         raise DataError(f"is not a record (a JSON object), got {type(record).__name__}", path=source,
                         field=what, hint=RESTORE)  # fmt: skip

@@ -1,5 +1,6 @@
 """Evaluation without training: oracle predictions and the ceilings they reach (``bevlab ceiling``,
-docs/ceiling.md)."""
+docs/ceiling.md).
+"""
 
 from bevlab.evaluation.ceiling import (
     CEILING_FORMAT,

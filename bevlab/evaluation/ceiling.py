@@ -130,7 +130,8 @@ def compute_ceilings(
     device: torch.device | str = "cpu",
 ) -> dict[str, Any]:
     """Score every oracle of ``kinds`` (default: all) over ``batches`` (e.g. a DataLoader, wrapped in a
-    progress bar or cut to a number of batches by the caller); returns the results dictionary."""
+    progress bar or cut to a number of batches by the caller); returns the results dictionary.
+    """
     kinds = tuple(ORACLES) if kinds is None else tuple(kinds)
     metrics = CeilingMetrics(class_names, thresholds, kinds, bands, oracle.grid).to(device)
     oracle = oracle.to(device).eval()

@@ -65,7 +65,8 @@ class _NoBackbone(Backbone):
 
 class _PassThroughBranch(ImageBranch):
     """Image "decoders" that return the oracle's image logits given as the features: channels ``[static
-    (+ occlusion), objects]`` (the layout :meth:`OracleNet.image_logits` builds)."""
+    (+ occlusion), objects]`` (the layout :meth:`OracleNet.image_logits` builds).
+    """
 
     def __init__(self, in_channels: int, skip_channels: int, num_static: int, num_objects: int) -> None:
         super().__init__()
@@ -175,7 +176,8 @@ class OracleNet(nn.Module):
     @classmethod
     def from_net(cls, net: BEVNet, kind: str = "bev4", **kwargs) -> OracleNet:
         """The oracle of ``net``'s geometry: its grid, extended grid, class layout, temporal aggregator and
-        evaluation pose noise (``kwargs``: the strides)."""
+        evaluation pose noise (``kwargs``: the strides).
+        """
         grid, ext = net.grid, net.extended_grid
         margins = (grid.x_min - ext.x_min, grid.z_min - ext.z_min, ext.z_max - grid.z_max)
         temporal = None if net.reference_only else net._aggregator
@@ -204,7 +206,8 @@ class OracleNet(nn.Module):
 
     def image_logits(self, batch: Mapping[str, torch.Tensor], stride: int) -> torch.Tensor:
         """``b t (s + o) h/stride w/stride`` perfect image logits of every frame (static, occlusion, objects)
-        at ``stride`` of the padded image, from the batch's ``image_labels`` (``b t K ih iw``)."""
+        at ``stride`` of the padded image, from the batch's ``image_labels`` (``b t K ih iw``).
+        """
         labels = batch["image_labels"][:, :, self._image_channels()]  # b t (s + o) ih iw
         b, t = labels.shape[:2]
         out_hw = padded_hw(tuple(batch["images"].shape[-2:]), stride)
@@ -214,7 +217,8 @@ class OracleNet(nn.Module):
     # oracles
     def predict(self, batch: Mapping[str, torch.Tensor], kinds: tuple[str, ...] | None = None) -> dict:
         """``{kind: b K gh gw logits}`` of ``kinds`` (default: every oracle) for one batch (one draw of the
-        evaluation pose noise, shared by all)."""
+        evaluation pose noise, shared by all).
+        """
         kinds = tuple(ORACLES) if kinds is None else tuple(kinds)
         unknown = [k for k in kinds if k not in ORACLES]
         if unknown:
@@ -276,7 +280,8 @@ class OracleNet(nn.Module):
         reference_only: bool,
     ) -> torch.Tensor:
         """Image heatmaps at stride 8 on ``grid8`` (``BEVNet.warp``: static heatmaps of the frames, object
-        heatmaps of the reference), aggregated, as logits upsampled to the target grid."""
+        heatmaps of the reference), aggregated, as logits upsampled to the target grid.
+        """
         if reference_only:
             maps8, h, ref_index = self._reference_frames(maps8, h, ref_index)
         b, t = maps8.shape[:2]
@@ -299,7 +304,8 @@ class OracleNet(nn.Module):
 
     def bev_logits(self, labels: torch.Tensor) -> torch.Tensor:
         """``bev4``: the labels area-averaged on the extended grid at ``bev_stride``, as logits upsampled to
-        the target grid (``resample_bev``, as ``ResidualBEVDecoder`` does with its head's logits)."""
+        the target grid (``resample_bev``, as ``ResidualBEVDecoder`` does with its head's logits).
+        """
         fraction = bev_fraction(labels, self.grid, self.extended_grid, self.bev_stride)
         return resample_bev(probability_logits(fraction), self.bev_grid, self.grid)  # b K gh gw
 

@@ -30,7 +30,8 @@ MIN_DEPTH = 0.1
 
 def ground_from_bev(world_from_cam_ref: torch.Tensor) -> torch.Tensor:
     """``(..., 4, 3)``: BEV ``(x, z, 1)`` of the reference camera -> homogeneous world ground
-    ``(X, Y, 0, 1)``."""
+    ``(X, Y, 0, 1)``.
+    """
     t = world_from_cam_ref.to(torch.float64)
     out = torch.zeros(*t.shape[:-2], 4, 3, dtype=torch.float64, device=t.device)
     out[..., :2, 0] = t[..., :2, 0]
@@ -75,6 +76,7 @@ def clip_img_from_bev(
 
     Args:
         intrinsics: ``b t 3 3``; world_from_cam: ``b t 4 4``; ref_index: ``b`` (or an int) reference frame.
+
     Returns:
         ``b t 3 3`` float64.
     """

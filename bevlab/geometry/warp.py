@@ -38,6 +38,7 @@ def bev_sampling_grid(
 
     Args:
         img_from_bev: ``n 3 3`` homographies to images of size ``image_hw`` (H, W).
+
     Returns:
         ``coords`` ``n h w 2`` (float64, ``grid_sample`` convention) and ``mask`` ``n h w`` (bool, the FOV:
         in front of the camera and inside the image).
@@ -66,6 +67,7 @@ def warp_image_to_bev(
         x: ``n c h w`` features or heatmaps at any stride of images of size ``image_hw``.
         img_from_bev: ``n 3 3`` reference-BEV -> image homographies (for the full-size image).
         grid: the BEV grid to sample (any stride).
+
     Returns:
         ``n c gh gw`` warped tensor (0 outside the FOV) and ``n 1 gh gw`` bool FOV mask.
     """
@@ -77,7 +79,8 @@ def sample_at(x: torch.Tensor, coords: torch.Tensor, mode: str = "bilinear") -> 
     """Sample ``x`` (``n c h w``) at a sampling grid of :func:`bev_sampling_grid` or
     :func:`image_sampling_grid` (``n oh ow 2``); 0 where the grid rejected a cell (its coordinates lie far
     outside, so not even a bilinear footprint reaches in). Reuse one grid for several maps of the same frames
-    at any resolution."""
+    at any resolution.
+    """
     return _grid_sample(x, coords, mode, "zeros")
 
 
@@ -133,6 +136,7 @@ def warp_bev_to_image(
     Args:
         bev: ``n c gh gw`` on ``grid``; img_from_bev: ``n 3 3`` for images of size ``image_hw``.
         out_hw: size of the output map (any stride of the image).
+
     Returns:
         ``n c oh ow`` (0 where the ray misses the grid) and ``n 1 oh ow`` bool validity mask.
     """
@@ -156,6 +160,7 @@ def warp_bev_to_bev(
 
     Args:
         bev: ``n c sh sw`` on ``src_grid``; dst_from_src: ``n 3 3`` affine BEV metres (``bev_from_bev``).
+
     Returns:
         ``n c dh dw`` on ``dst_grid`` (0 outside ``src_grid``) and ``n 1 dh dw`` bool coverage mask.
     """

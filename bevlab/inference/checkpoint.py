@@ -39,7 +39,8 @@ class LoadedCheckpoint:
 
     def clip_options(self) -> dict[str, Any]:
         """The evaluation clips of the data module: ``image_size``, ``num_frames``, ``ref_index`` (normalised
-        to ``[0, num_frames)``) and ``gap`` (None where the data module does not say it or gives a range)."""
+        to ``[0, num_frames)``) and ``gap`` (None where the data module does not say it or gives a range).
+        """
         hp = self.data_hparams
         n = hp.get("eval_num_frames")
         ref = hp.get("eval_ref_index")
@@ -128,7 +129,8 @@ def _flatten(value: Any, prefix: str) -> dict[str, Any]:
 
 def option_differences(saved: Mapping[str, Any], current: Mapping[str, Any], prefix: str) -> list[str]:
     """``<prefix>.<option> (<saved> in the checkpoint, <current> in the config)`` for every architecture
-    option (not in :data:`NOT_ARCHITECTURE`) whose value differs."""
+    option (not in :data:`NOT_ARCHITECTURE`) whose value differs.
+    """
 
     def plain(hp: Mapping[str, Any]) -> dict[str, Any]:
         kept = {k: v for k, v in hp.items() if k not in NOT_ARCHITECTURE}
@@ -145,7 +147,8 @@ def option_differences(saved: Mapping[str, Any], current: Mapping[str, Any], pre
 
 def weights_mismatch(state_dict: Mapping[str, Any], model: torch.nn.Module) -> str | None:
     """A sentence naming the first weights of ``state_dict`` that ``model`` has not, lacks or holds with
-    another shape; ``None`` when every weight fits."""
+    another shape; ``None`` when every weight fits.
+    """
     own = model.state_dict()
     shapes = [k for k in own if k in state_dict and tuple(own[k].shape) != tuple(state_dict[k].shape)]
     if shapes:
@@ -166,7 +169,8 @@ def check_weights_fit(
 ) -> None:
     """A :class:`~bevlab.errors.ConfigError` naming the checkpoint, the first weight that does not fit and the
     architecture options that differ (checkpoint vs config) when ``checkpoint``'s weights do not fit
-    ``model`` (a LightningModule whose ``hparams`` are its options)."""
+    ``model`` (a LightningModule whose ``hparams`` are its options).
+    """
     problem = weights_mismatch(checkpoint["state_dict"], model)
     if problem is None:
         return

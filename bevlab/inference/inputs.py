@@ -60,7 +60,8 @@ def check_rigid(value, name: str) -> None:
 
 def check_image(image) -> None:
     """A non-empty RGB image; a float image must be finite (a numpy array or a CPU tensor: checked on the
-    host only)."""
+    host only).
+    """
     if isinstance(image, np.ndarray):
         h, w = image.shape[:2] if image.ndim >= 2 else (0, 0)
         floating = np.issubdtype(image.dtype, np.floating)

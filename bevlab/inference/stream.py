@@ -159,7 +159,8 @@ class BEVStream:
     def from_checkpoint(cls, path: str | Path, **kwargs) -> BEVStream:
         """A stream of a ``bevlab fit`` checkpoint: the network of its task, and ``image_size``,
         ``num_frames`` and ``gap`` from its data module's evaluation clips unless given in ``kwargs`` (see
-        :func:`bevlab.inference.load_checkpoint`)."""
+        :func:`bevlab.inference.load_checkpoint`).
+        """
         from bevlab.inference.checkpoint import load_checkpoint
 
         loaded = load_checkpoint(path, map_location=kwargs.get("device") or "cpu")

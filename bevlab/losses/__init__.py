@@ -1,5 +1,6 @@
 """Losses: the focal loss with per-class weights, the class-weighting schemes and the multi-term BEV
-segmentation objective."""
+segmentation objective.
+"""
 
 from bevlab.losses.focal import (
     CLASS_WEIGHTINGS,

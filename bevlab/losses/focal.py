@@ -1,5 +1,6 @@
 """Sigmoid focal loss with per-class weights of positives and negatives, and the class-weighting schemes that
-derive those weights from class frequencies."""
+derive those weights from class frequencies.
+"""
 
 from __future__ import annotations
 
@@ -19,7 +20,8 @@ CLASS_WEIGHTINGS: tuple[str, ...] = ("frequency", "balance", "none")
 
 class ClassWeights(NamedTuple):
     """Per-class focal-loss weights: ``positive[c]`` multiplies the loss of positive elements of class ``c``,
-    ``negative[c]`` that of negative ones (both ``K`` float tensors)."""
+    ``negative[c]`` that of negative ones (both ``K`` float tensors).
+    """
 
     positive: torch.Tensor
     negative: torch.Tensor
@@ -46,6 +48,7 @@ def focal_loss(
         logits: ``n K ...`` logits; targets: the same shape, bool or {0, 1}.
         weight: per-element weights broadcastable to ``logits`` (0 = ignored), e.g. ``n 1 h w``.
         class_weights: ``K`` weights of positives and negatives per class, or None.
+
     Returns:
         a scalar; 0 (with a gradient path) when every weight is 0.
     """

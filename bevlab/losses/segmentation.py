@@ -1,5 +1,6 @@
 """The training objective (docs/model.md, "Losses"): focal loss on the BEV, image static, image object and
-image occlusion outputs, with occluded cells down-weighted."""
+image occlusion outputs, with occluded cells down-weighted.
+"""
 
 from __future__ import annotations
 
@@ -81,7 +82,8 @@ class BEVSegmentationLoss(nn.Module):
 
     def forward(self, out: BEVNetOutput, batch: Mapping[str, torch.Tensor]) -> dict[str, torch.Tensor]:
         """Loss terms (unweighted: ``bev``, ``image_static``, ``image_occlusion``, ``image_objects``, each
-        when it applies) and ``loss`` (their weighted sum)."""
+        when it applies) and ``loss`` (their weighted sum).
+        """
         ns, no, occ = self.num_static, self.num_objects, self.predict_occlusion
         k = self.num_classes
         labels = batch["labels"]  # b K gh gw

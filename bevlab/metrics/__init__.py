@@ -1,5 +1,6 @@
 """The IoU protocol of docs/protocol.md, "Metric" (one implementation, used by training, test and the ablation
-tables)."""
+tables).
+"""
 
 from bevlab.metrics.bands import DEFAULT_BANDS, DepthBand, parse_bands
 from bevlab.metrics.iou import MEAN_GROUPS, SETTINGS, BEVIoU, class_thresholds

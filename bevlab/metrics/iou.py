@@ -47,7 +47,8 @@ def class_thresholds(
     class_names: Sequence[str], thresholds: float | Sequence[float] | Mapping[str, float] = 0.5
 ) -> torch.Tensor:
     """``K`` probability thresholds from one value, a list in class order or a ``{class: value}`` mapping
-    (classes not named keep 0.5)."""
+    (classes not named keep 0.5).
+    """
     names = tuple(class_names)
     if isinstance(thresholds, Mapping):
         unknown = sorted(set(thresholds) - set(names))
@@ -167,7 +168,8 @@ class BEVIoU(Metric):
     def totals(self) -> dict[str, torch.Tensor]:
         """``tp``, ``fp``, ``fn``, ``gt`` (``K`` each) and ``samples`` of the computed metric, summed over
         every process: the counts that tables and results files report. Calls :meth:`compute` (cached after
-        the first call; with several processes every process must reach the first call)."""
+        the first call; with several processes every process must reach the first call).
+        """
         self.compute()
         assert self._totals is not None
         return self._totals

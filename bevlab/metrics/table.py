@@ -1,5 +1,6 @@
 """The per-class IoU table printed after validation and test (rich), from computed metrics or from their
-results (:mod:`bevlab.metrics.results`, the layout the task keeps in ``evaluation_results``)."""
+results (:mod:`bevlab.metrics.results`, the layout the task keeps in ``evaluation_results``).
+"""
 
 from __future__ import annotations
 

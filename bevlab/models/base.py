@@ -61,7 +61,8 @@ class ImageBranch(nn.Module, ABC):
     @abstractmethod
     def decode_objects(self, features: torch.Tensor, skip: torch.Tensor) -> torch.Tensor | None:
         """Reference frames only: -> ``b num_objects h/4 w/4`` logits of the objects' ground footprints
-        (None when ``num_objects == 0``)."""
+        (None when ``num_objects == 0``).
+        """
 
 
 class TemporalAggregator(nn.Module, ABC):

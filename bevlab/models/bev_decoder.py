@@ -1,6 +1,7 @@
 """The BEV decoder (paper §III-C, Fig. 3d): residual and vertical residual blocks with CoordConv on the
 extended grid, upsampling with the warped stride-4 skip, crop to the target grid, bilinear upsampling,
-heads."""
+heads.
+"""
 
 from __future__ import annotations
 

@@ -48,7 +48,8 @@ CHECKERS: dict[str, str] = {
 
 def origin(cls: type) -> str:
     """``package X`` (the distribution that provides ``cls``, as ``bevlab plugins`` shows it) or ``module
-    X`` for a class no installed distribution provides."""
+    X`` for a class no installed distribution provides.
+    """
     from bevlab.plugins import components_of, extension_points
 
     path, top = f"{cls.__module__}.{cls.__qualname__}", cls.__module__.split(".", 1)[0]
@@ -63,7 +64,8 @@ def origin(cls: type) -> str:
 
 def describe(component: Any, option: str) -> str:
     """``the aggregator AttentionAggregator (package bevlab-attention-aggregator)``; a factory that is not a
-    class is ``the aggregator factory make_it (module my.module)``."""
+    class is ``the aggregator factory make_it (module my.module)``.
+    """
     label = LABELS.get(option, option)
     if not isinstance(component, (type, nn.Module)):
         name = getattr(component, "__qualname__", type(component).__name__)
@@ -109,7 +111,8 @@ def factory_mismatch(factory: Callable, args: Sequence[Any], base: type) -> str 
 
 def build(factory: Callable, args: Sequence[Any], base: type, option: str) -> nn.Module:
     """``factory(*args)`` as the network builds a component; a constructor that does not take the contract's
-    arguments, or a factory that builds something else than a ``base``, is a :class:`ComponentError`."""
+    arguments, or a factory that builds something else than a ``base``, is a :class:`ComponentError`.
+    """
     target, _ = _target(factory, base)
     problem = factory_mismatch(factory, args, base)
     if isinstance(target, type) and inspect.isabstract(target):
@@ -153,7 +156,8 @@ def check_tensor(
     """The rules every output of a contract shares: a tensor of ``shape``, of ``dtype`` (None: any floating
     dtype), finite (unless not ``finite``); else :class:`AssertionError` ``"<who>: <what> must ... (got
     ...)"``. The network's check of each component's first output and the contract tests of
-    :mod:`bevlab.testing` both use it."""
+    :mod:`bevlab.testing` both use it.
+    """
     if not isinstance(out, torch.Tensor):
         _contract_failure(who, f"{what} must be a tensor", f"got {type(out).__name__}")
     if tuple(out.shape) != tuple(shape):
@@ -172,7 +176,8 @@ def check_output(
 ) -> None:
     """``out`` of ``component`` must be a tensor of ``shape`` and of the dtype of its input ``like`` (any
     floating dtype under autocast); else a :class:`ComponentError` for the option
-    ``model.init_args.<option>``. Values are not checked (a NaN from the data is for the loss guard)."""
+    ``model.init_args.<option>``. Values are not checked (a NaN from the data is for the loss guard).
+    """
     dtype = None if _autocast() else like.dtype
     try:
         check_tensor("", what, out, shape, dtype, finite=False)
@@ -196,7 +201,8 @@ def check_once(
     like: torch.Tensor,
 ) -> None:
     """:func:`check_output` the first time ``key`` is seen (then recorded in ``checked``), so the network
-    checks each output once. Not while ``torch.compile`` traces (the check would add graph breaks)."""
+    checks each output once. Not while ``torch.compile`` traces (the check would add graph breaks).
+    """
     if key in checked or _compiling():
         return
     check_output(component, option, what, out, shape, like)
@@ -223,7 +229,8 @@ def check_backbone(backbone: nn.Module) -> tuple[int, int]:
 
 def check_backbone_output(checked: set[str], backbone: nn.Module, out: Any, images: torch.Tensor) -> None:
     """Once: ``BackboneOutput(features n out_channels h/8 w/8, skip n skip_channels h/4 w/4)`` for ``images``
-    ``n 3 h w`` (a multiple of 8)."""
+    ``n 3 h w`` (a multiple of 8).
+    """
     if "backbone" in checked or _compiling():
         return
     n, _, h, w = images.shape
@@ -248,7 +255,8 @@ def check_objects_output(
     checked: set[str], branch: nn.Module, objects: Any, num_objects: int, skip: torch.Tensor
 ) -> None:
     """Once: ``decode_objects`` gives ``b num_objects h/4 w/4`` logits (the size of the reference's ``skip``
-    ``b cs h/4 w/4``), or None exactly when ``num_objects == 0``."""
+    ``b cs h/4 w/4``), or None exactly when ``num_objects == 0``.
+    """
     if "objects" in checked or _compiling():
         return
     if num_objects == 0 and objects is not None:

@@ -1,5 +1,6 @@
 """The image-level branch (paper §III-A, Fig. 3e): static decoder on every frame, object decoder on the
-reference."""
+reference.
+"""
 
 from __future__ import annotations
 

@@ -36,7 +36,8 @@ def bev_coordinates(grid: BEVGrid, scale: float) -> torch.Tensor:
 
 class CoordConv2d(nn.Conv2d):
     """A convolution over ``[x, coords]``: CoordConv (Liu et al. 2018) with the coordinate maps given per
-    call."""
+    call.
+    """
 
     def __init__(
         self, in_channels: int, out_channels: int, kernel_size: int | tuple[int, int], **kwargs
@@ -49,7 +50,8 @@ class CoordConv2d(nn.Conv2d):
 
 class ResidualBlock(nn.Module):
     """``relu(x + bn(conv(relu(bn(coordconv(x))))))`` with a ``kernel`` of (3, 3) or (7, 1) ("vertical": along
-    the BEV depth axis, rows). With ``coord=False`` the first convolution ignores the coordinates."""
+    the BEV depth axis, rows). With ``coord=False`` the first convolution ignores the coordinates.
+    """
 
     def __init__(self, channels: int, kernel: tuple[int, int] = (3, 3), coord: bool = True) -> None:
         super().__init__()

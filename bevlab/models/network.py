@@ -289,7 +289,8 @@ class BEVNet(nn.Module):
     ) -> WarpedClip:
         """All the warping of :meth:`decode` (with a BEV decoder): every frame's features and static
         heatmaps to the extended reference grid at stride 8, skips at stride 4, the reference's object
-        heatmaps at stride 8 (arguments as in :meth:`decode`; ``objects`` ``b o h/4 w/4`` logits or None)."""
+        heatmaps at stride 8 (arguments as in :meth:`decode`; ``objects`` ``b o h/4 w/4`` logits or None).
+        """
         b, t = img_from_bev.shape[:2]
         rows = _batch_rows(img_from_bev)
         img_from_bev_flat = img_from_bev.flatten(0, 1)  # (b t) 3 3
@@ -326,7 +327,8 @@ class BEVNet(nn.Module):
         t: int,
     ) -> torch.Tensor:
         """No BEV decoder: warp the image logits to the target grid, aggregate over frames, add the
-        objects."""
+        objects.
+        """
         warped, mask = warp_image_to_bev(static, img_from_bev_flat, self.grid, image_hw)  # (b t) s gh gw
         mask = mask.unflatten(0, (b, t))
         agg = self.aggregator_img(warped.unflatten(0, (b, t)), mask)  # b s gh gw
@@ -369,7 +371,8 @@ class BEVNet(nn.Module):
 
     def forward(self, batch: Mapping[str, torch.Tensor]) -> BEVNetOutput:
         """A clip batch (``bevlab.data.batch``: images, intrinsics, world_from_cam, ref_index) -> BEV
-        logits."""
+        logits.
+        """
         images = batch["images"]  # b t 3 h w
         b, t = images.shape[:2]
         image_hw = (int(images.shape[-2]), int(images.shape[-1]))
@@ -390,7 +393,8 @@ class BEVNet(nn.Module):
 
     def _post_mean(self, batch: Mapping[str, torch.Tensor]) -> BEVNetOutput:
         """Every frame as its own reference, BEV probabilities warped to the reference and averaged where
-        seen."""
+        seen.
+        """
         images = batch["images"]
         b, t = images.shape[:2]
         image_hw = (int(images.shape[-2]), int(images.shape[-1]))

@@ -132,7 +132,8 @@ class BEVPredictionWriter(BasePredictionWriter):
 
     def _merge(self, pl_module: L.LightningModule, shares: list[list]) -> PredictionFiles:
         """Rank 0: every process's files moved under ``output_dir`` in dataset order, as one process names
-        them; the processes' folders removed."""
+        them; the processes' folders removed.
+        """
         files = self._files(pl_module, self.output_dir)
         samples = sorted((s for share in shares for s in share), key=lambda s: s[0])
         for rank, share in enumerate(shares):

@@ -198,7 +198,8 @@ class BEVSegmentationTask(L.LightningModule):
 
     def _stop_on_nonfinite_loss(self, terms: Mapping[str, torch.Tensor], batch: Mapping) -> None:
         """Raise :class:`NonFiniteLossError` before the bad loss reaches backward / the optimiser: the weights
-        and every checkpoint written so far stay as they were (Lightning saves nothing on an exception)."""
+        and every checkpoint written so far stay as they were (Lightning saves nothing on an exception).
+        """
         values = ", ".join(f"{k}={float(v):.4g}" for k, v in terms.items())
         where = f"scenes {sorted(set(batch['scene']))}" if "scene" in batch else "this batch"
         raise NonFiniteLossError(
@@ -229,7 +230,8 @@ class BEVSegmentationTask(L.LightningModule):
 
     def predict_step(self, batch: Mapping[str, torch.Tensor], batch_idx: int) -> dict:
         """``{"token", "scene", "logits" (b K gh gw; probabilities = logits.sigmoid()), "class_names"}``;
-        :class:`~bevlab.tasks.BEVPredictionWriter` writes them as files."""
+        :class:`~bevlab.tasks.BEVPredictionWriter` writes them as files.
+        """
         out = self.net(batch)
         return {
             "token": batch.get("token"),

@@ -90,7 +90,8 @@ def _aggregator_inputs(
     g: torch.Generator, b: int, t: int, c: int, hw: tuple[int, int]
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """float64 ``b t c h w`` signed features (mostly negative) and a ``b t 1 h w`` mask with a cell seen by no
-    frame (0, 0) and one seen by the first frame only (0, 1)."""
+    frame (0, 0) and one seen by the first frame only (0, 1).
+    """
     x = torch.randn(b, t, c, *hw, generator=g, dtype=torch.float64) * 3 - 2
     mask = torch.rand(b, t, 1, *hw, generator=g) < 0.6
     mask[:, :, :, 0, 0] = False

@@ -56,7 +56,8 @@ def forward_camera(
 ) -> torch.Tensor:
     """``world_from_cam`` ``(..., 4, 4)`` of a front camera (``height`` m, tilted down by ``pitch`` rad, 1.5 m
     ahead of the ego origin) on ego cars at ``ego_xy`` ``(..., 2)`` heading ``ego_yaw`` ``(...)`` (rad, from
-    +X)."""
+    +X).
+    """
     ego_yaw = torch.as_tensor(ego_yaw, dtype=torch.float64)
     ego_xy = torch.as_tensor(ego_xy, dtype=torch.float64)
     world_from_ego = rigid(_rot_z(ego_yaw), torch.cat([ego_xy, torch.zeros_like(ego_xy[..., :1])], -1))
@@ -99,7 +100,8 @@ def _own_image_labels(
     stride: int,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Each frame's own BEV labels (``t K gh gw``) warped into its image at ``stride``: ``t K ih iw``, ``t 1
-    ih iw``."""
+    ih iw``.
+    """
     own_h = img_from_bev(k, invert_rigid(world_from_cam), world_from_cam)  # t 3 3
     out_hw = label_hw(image_hw, stride)
     img_labels, mask = warp_bev_to_image(labels, own_h, grid, image_hw, out_hw)
@@ -204,7 +206,8 @@ _OBJECTS = {  # class: (width m, length m, rgb, where)
 
 def _world(g: torch.Generator, grid: BEVGrid, static: Sequence[str], objects: Sequence[str]):
     """Random world on ``grid`` (BEV = world X, Y): class maps ``C gh gw`` (static then objects), an RGB
-    texture ``3 gh gw`` and the road centre line ``X(Y)`` as a function."""
+    texture ``3 gh gw`` and the road centre line ``X(Y)`` as a function.
+    """
     u = lambda lo, hi: lo + (hi - lo) * torch.rand((), generator=g, dtype=torch.float64).item()  # noqa: E731
     a, b, c = u(-2.0, 2.0), u(-0.08, 0.08), u(-0.002, 0.002)
     half = u(3.5, 7.0)
@@ -353,7 +356,8 @@ def warped_world_clip(
 
 class WarpedWorldDataset(Dataset):
     """``num_clips`` clips of :func:`warped_world_clip` (``index`` offset by ``first``), generated on first
-    access and kept in memory."""
+    access and kept in memory.
+    """
 
     def __init__(self, num_clips: int, first: int = 0, **clip_kwargs) -> None:
         self.num_clips = num_clips

@@ -1,6 +1,7 @@
 """Contract checkers of the data: a batch against :mod:`bevlab.data.batch`, a data module against
 :class:`~bevlab.data.BEVDataModule`. Like :mod:`bevlab.testing.contracts`, they raise :class:`AssertionError`
-naming the broken rule."""
+naming the broken rule.
+"""
 
 from __future__ import annotations
 

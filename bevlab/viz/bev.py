@@ -64,7 +64,8 @@ def colour_labels(
 ) -> np.ndarray:
     """``K h w`` bool masks -> ``h w 3`` picture, later classes painted over earlier ones, the occlusion map
     darkening what is under it (so that occluded classes stay visible); cells outside ``region`` (``h w``
-    bool) black."""
+    bool) black.
+    """
     m = _np(masks).astype(bool)
     out = np.empty((*m.shape[1:], 3), dtype=np.uint8)
     out[:] = background
@@ -84,7 +85,8 @@ def confusion_map(
     region: np.ndarray | torch.Tensor | None = None,
 ) -> np.ndarray:
     """One class: true positives green, false negatives blue, false positives red, true negatives dark grey
-    and cells outside ``region`` black (the paper's figures)."""
+    and cells outside ``region`` black (the paper's figures).
+    """
     p, t = _np(pred).astype(bool), _np(truth).astype(bool)
     out = np.empty((*p.shape, 3), dtype=np.uint8)
     out[:] = TN_COLOUR

@@ -41,7 +41,8 @@ def project_to_image(
     image_hw: tuple[int, int],
 ) -> torch.Tensor:
     """``K gh gw`` bool BEV masks -> ``K h w`` bool masks of the pixels whose ground point lies in a True cell
-    (nearest cell; pixels above the horizon or outside the grid are False)."""
+    (nearest cell; pixels above the horizon or outside the grid are False).
+    """
     warped, hit = warp_bev_to_image(
         masks[None].float().cpu(), img_from_bev_[None].cpu(), grid, image_hw, image_hw, mode="nearest"
     )
@@ -59,7 +60,8 @@ def camera_overlay(
 ) -> np.ndarray:
     """The image with the BEV ``masks`` (``K gh gw`` bool, e.g. thresholded predictions) painted onto the
     ground in class colours, later classes over earlier ones, blended with ``alpha``. Returns ``h w 3``
-    uint8."""
+    uint8.
+    """
     rgb = to_rgb_uint8(image)
     h, w = rgb.shape[:2]
     keep = [i for i, n in enumerate(class_names) if n not in skip]

@@ -76,7 +76,8 @@ def sample_picture(
     columns: int = 4,
 ) -> np.ndarray:
     """The picture of one sample (module docstring) as ``h w 3`` uint8 RGB: a first row with the camera
-    image (two tiles wide), the truth and the prediction, then the TP/FN/FP tiles, ``columns`` per row."""
+    image (two tiles wide), the truth and the prediction, then the TP/FN/FP tiles, ``columns`` per row.
+    """
     thr = torch.as_tensor(thresholds, dtype=torch.float32).expand(sample.logits.shape[0])
     predicted = sample.logits.sigmoid() > thr[:, None, None]  # K gh gw
     camera = camera_overlay(
@@ -198,7 +199,8 @@ class PredictionFiles:
     def adopt(self, scene_name: str, token: str, files: Sequence[Path]) -> list[Path]:
         """Take over the files of a sample that another writer wrote (e.g. another process's, under another
         folder) as the next sample of its scene here: they are moved to the names :meth:`write` would have
-        given them. Returns their new paths."""
+        given them. Returns their new paths.
+        """
         scene, number, stem = self._next_stem(scene_name, token)
         stem.parent.mkdir(parents=True, exist_ok=True)
         moved = []

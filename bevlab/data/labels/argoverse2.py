@@ -83,7 +83,8 @@ def list_logs(split_dir: Path) -> list[str]:
 
 def log_frames(split_dir: str | Path, log_id: str, camera: str, every: int = 1) -> list[Av2Frame]:
     """Every ``every``-th LiDAR sweep of a log that av2's ``SynchronizationDB`` pairs with a ``camera`` image
-    (within half a camera period), in time order."""
+    (within half a camera period), in time order.
+    """
     from av2.utils.synchronization_database import SynchronizationDB
 
     split_dir = Path(split_dir)
@@ -208,7 +209,8 @@ class Av2Log:
     def city_from_ground(self, timestamp_ns: int) -> np.ndarray:
         """``(4, 4)``: the ground frame of a frame -> city. It is the ego frame at ``timestamp_ns`` moved down
         its z axis by :meth:`ego_height`, so that its plane z = 0 is the road under the ego (docs/protocol.md
-        asks for the reference ego frame; av2's ego origin is the rear axle, above the road)."""
+        asks for the reference ego frame; av2's ego origin is the rear axle, above the road).
+        """
         city_from_ego = self.city_from_ego(timestamp_ns)
         return city_from_ego @ _translation_z(-self.ego_height(city_from_ego))
 
@@ -259,7 +261,8 @@ class Av2Log:
 
     def cuboids(self, lidar_ts: int) -> tuple[np.ndarray, list[str | None]]:
         """Bottom corners ``(n, 4, 3)`` (ego frame at ``lidar_ts``) and PON class (or ``None``) of each
-        cuboid annotated at a sweep."""
+        cuboid annotated at a sweep.
+        """
         return self._annotations.get(int(lidar_ts), (np.zeros((0, 4, 3)), []))
 
     def sweep(self, lidar_ts: int) -> np.ndarray:
@@ -318,7 +321,8 @@ def transform_polygons(polygons: Sequence[shapely.Polygon], b_from_a: np.ndarray
 
 def bottom_corners_ego(rows) -> np.ndarray:
     """``(n, 4, 3)`` bottom corners of av2 cuboid rows (``qw..qz``, ``tx_m..tz_m``, ``length_m`` along the
-    object's x, ``width_m`` along y, ``height_m``), in the frame the rows are given in, in ring order."""
+    object's x, ``width_m`` along y, ``height_m``), in the frame the rows are given in, in ring order.
+    """
     from bevlab.geometry import quaternion_to_matrix
 
     rot = quaternion_to_matrix(np.array(rows[["qw", "qx", "qy", "qz"]], dtype=np.float64)).numpy()  # n 3 3

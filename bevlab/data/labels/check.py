@@ -60,7 +60,8 @@ def render_check(
     layout: LabelLayout = NUSCENES_LAYOUT,
 ) -> Path:
     """Write one check PNG. ``image`` ``(H, W, 3)`` uint8 RGB at the size ``intrinsics`` belong to;
-    ``world_from_cam`` in the ground frame the labels were made in."""
+    ``world_from_cam`` in the ground frame the labels were made in.
+    """
     import matplotlib
 
     matplotlib.use("Agg", force=False)

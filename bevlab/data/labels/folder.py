@@ -67,7 +67,8 @@ class PrepareReport:
 
 def label_paths(out: str | Path, key: str) -> tuple[Path, Path]:
     """The PON file and the bevlab file of label ``key`` in folder ``out``; a key from the dataset that would
-    leave the folder (``../x``, absolute, NUL) is a :class:`~bevlab.errors.DataError`."""
+    leave the folder (``../x``, absolute, NUL) is a :class:`~bevlab.errors.DataError`.
+    """
     out = Path(out)
     file_key(key, source=out, field="label key (a token of the dataset)")
     return out / PON_DIR / f"{key}.png", out / BEVLAB_DIR / f"{key}.png"
@@ -88,7 +89,8 @@ def write_or_keep(
     layout: LabelLayout,
 ) -> None:
     """Keep both files of ``key`` when they decode to labels of the grid's size (unless ``overwrite``), else
-    ``render()`` and write them atomically; count the frame into ``result`` either way."""
+    ``render()`` and write them atomically; count the frame into ``result`` either way.
+    """
     paths = label_paths(out, key)
     labels = None if overwrite else [try_read_label(p, grid.shape) for p in paths]
     if labels is None or any(lab is None for lab in labels):

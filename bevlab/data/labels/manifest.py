@@ -172,7 +172,8 @@ class ClassCounts:
 @dataclass
 class SceneStats:
     """Counts of one scene and camera for both files: the PON file's classes on non-ignored cells; bevlab's
-    static classes on visible cells (FOV, not occluded, not unmapped) and occlusion on FOV cells."""
+    static classes on visible cells (FOV, not occluded, not unmapped) and occlusion on FOV cells.
+    """
 
     samples: int = 0
     pon: ClassCounts = field(default_factory=ClassCounts)
@@ -204,7 +205,8 @@ class SceneStats:
 
     def frequencies(self, layout: LabelLayout = NUSCENES_LAYOUT) -> dict[str, float]:
         """Positive fraction per class: static classes on visible cells (bevlab file), objects on PON's
-        non-ignored cells, ``occlusion`` on FOV cells."""
+        non-ignored cells, ``occlusion`` on FOV cells.
+        """
         out: dict[str, float] = {}
         for name in layout.object_classes:
             out[name] = self.pon.positive.get(name, 0) / max(self.pon.cells, 1)

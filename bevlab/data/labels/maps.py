@@ -37,7 +37,8 @@ class MapPolygons:
 
     def query(self, patch: shapely.Polygon) -> dict[str, list[shapely.Polygon]]:
         """Polygons per static class whose bounding box meets the bounding box of ``patch`` (what
-        ``shapely.STRtree.query`` finds), in their stored order."""
+        ``shapely.STRtree.query`` finds), in their stored order.
+        """
         return {
             name: [self.polygons[name][i] for i in _meeting(bounds, patch.bounds)]
             for name, bounds in self._bounds.items()
@@ -45,7 +46,8 @@ class MapPolygons:
 
     def query_rings(self, patch: shapely.Polygon) -> PolygonRings:
         """:meth:`query` as :class:`PolygonRings` grouped by class (the rasteriser's input: no shapely
-        objects are made)."""
+        objects are made).
+        """
         return self.rings.select(self.rings.near(patch.bounds))
 
 

@@ -87,7 +87,8 @@ def lidar_points_world(nusc, lidar_sd: dict) -> np.ndarray:
 
 def camera_keyframe(nusc, cam_sd: dict, lidar_world: np.ndarray) -> CameraKeyframe:
     """The :class:`CameraKeyframe` of one camera keyframe sample_data: calibration, pose, box footprints
-    (the boxes of its sample's annotations, as ``NuScenes.get_boxes`` gives them for a keyframe), LiDAR."""
+    (the boxes of its sample's annotations, as ``NuScenes.get_boxes`` gives them for a keyframe), LiDAR.
+    """
     referrer = f"sample_data {cam_sd['token']!r}"
     calib_token = sample_data_field(nusc, cam_sd, "calibrated_sensor_token")
     calib = nuscenes_record(nusc, "calibrated_sensor", calib_token, referrer)
@@ -110,7 +111,8 @@ def camera_keyframe(nusc, cam_sd: dict, lidar_world: np.ndarray) -> CameraKeyfra
 def _box_footprints(nusc, records: list[dict]) -> np.ndarray:
     """``(n, 4, 2)`` :func:`box_bottom_corners` of annotation records; a record whose translation, size or
     rotation is missing, of the wrong length or not finite is a :class:`DataError` naming it. The records are
-    converted once; only a failure looks for the record that caused it."""
+    converted once; only a failure looks for the record that caused it.
+    """
     try:
         with np.errstate(invalid="ignore"):  # a NaN field is reported below, by its record
             corners = box_bottom_corners(records)  # n 4 2

@@ -112,14 +112,16 @@ class NuScenesTables:
 
 def read_lidar_points(path: str | Path) -> np.ndarray:
     """``(n, 3)`` float64 ``x, y, z`` of a nuScenes ``.pcd.bin`` sweep (5 float32 per point), in the LiDAR
-    frame: ``LidarPointCloud.from_file(path).points[:3].T``."""
+    frame: ``LidarPointCloud.from_file(path).points[:3].T``.
+    """
     return np.fromfile(path, dtype=np.float32).reshape(-1, 5)[:, :3].astype(np.float64)
 
 
 def box_bottom_corners(records: list[dict]) -> np.ndarray:
     """``(n, 4, 2)`` world ``X, Y`` of the bottom corners of ``sample_annotation`` records, in the devkit's
     order: ``Box(translation, size, Quaternion(rotation)).bottom_corners()[:2].T``, vectorised over the boxes
-    with pyquaternion's and the devkit's arithmetic (the same sums in the same order: bit-identical)."""
+    with pyquaternion's and the devkit's arithmetic (the same sums in the same order: bit-identical).
+    """
     if not records:
         return np.zeros((0, 4, 2))
     q = np.array([r["rotation"] for r in records], dtype=np.float64)  # n 4: w x y z

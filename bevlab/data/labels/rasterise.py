@@ -127,7 +127,8 @@ class PolygonRings:
 
     def near(self, bounds: Sequence[float]) -> np.ndarray:
         """Indices (ascending) of the polygons whose bounding box meets the box ``bounds`` = ``(min x, min y,
-        max x, max y)``: what ``shapely.STRtree.query`` returns for a geometry of those bounds."""
+        max x, max y)``: what ``shapely.STRtree.query`` returns for a geometry of those bounds.
+        """
         x0, y0, x1, y1 = bounds
         b = self.bounds
         return np.flatnonzero((b[:, 0] <= x1) & (b[:, 2] >= x0) & (b[:, 1] <= y1) & (b[:, 3] >= y0))
@@ -153,7 +154,8 @@ class PolygonRings:
         """Every point ``p`` to ``linear @ p + offset`` (``(2, 2)``, ``(2,)``); bounds are not kept.
 
         Each group's points are transformed as one array, as ``shapely.transform`` transforms a list of
-        geometries (the same product, so bit for bit the same coordinates)."""
+        geometries (the same product, so bit for bit the same coordinates).
+        """
         coords = np.empty_like(self.coords)
         ring_group = self.polygon_group[self.ring_polygon]
         point_group = np.repeat(ring_group, np.diff(self.ring_start))
@@ -172,7 +174,8 @@ class PolygonRings:
 
     def edges(self) -> np.ndarray:
         """Directed edges ``(n, 4)`` = ``(x0, z0, x1, z1)`` of every ring of >= 4 points, exteriors
-        counter-clockwise and holes clockwise (the same edges as :func:`ring_edges` on the polygons)."""
+        counter-clockwise and holes clockwise (the same edges as :func:`ring_edges` on the polygons).
+        """
         return self._edges()[0]
 
     def group_edges(self) -> dict[str, np.ndarray]:
@@ -198,7 +201,8 @@ class PolygonRings:
 
         Vectorised; where the rounding error of either computation could reach the area (a ring of almost no
         area), it is recomputed ring by ring with :func:`_signed_area` itself, so that orientations never
-        differ from it."""
+        differ from it.
+        """
         r = len(self.ring_start) - 1
         if len(self.coords) < 2 or r == 0:
             return np.zeros(r)
@@ -226,7 +230,8 @@ def ring_edges(geometries: Iterable[BaseGeometry]) -> np.ndarray:
 
 def rasterise_edge_sets(edge_sets: Sequence[np.ndarray], grid: BEVGrid) -> np.ndarray:
     """``(k, h, w)`` bool: for each of ``k`` sets of directed edges ``(n_i, 4)``, the cells of ``grid`` whose
-    winding number is positive (inside the union of the rings), all in one vectorised pass."""
+    winding number is positive (inside the union of the rings), all in one vectorised pass.
+    """
     h, w = grid.shape
     out = np.zeros((len(edge_sets), h, w), dtype=bool)
     rows, crossings = _row_crossings(edge_sets, grid)
@@ -253,7 +258,8 @@ def winding_numbers_of_sets(edge_sets: Sequence[np.ndarray], grid: BEVGrid) -> n
 
 def _row_crossings(edge_sets: Sequence[np.ndarray], grid: BEVGrid) -> tuple[np.ndarray, np.ndarray]:
     """The cell rows that edges cross (``set * h + row``, ascending) and, per such row, ``(w + 1,)`` int32
-    crossing signs at the first column right of each crossing (a row no edge crosses has winding 0)."""
+    crossing signs at the first column right of each crossing (a row no edge crosses has winding 0).
+    """
     h, w = grid.shape
     used = [i for i, e in enumerate(edge_sets) if len(e)]  # sets without edges stay 0
     if not used:
@@ -301,7 +307,8 @@ def rasterise_polygons(geometries: Iterable[BaseGeometry], grid: BEVGrid) -> np.
 
 def quad_edges(corners: np.ndarray) -> np.ndarray:
     """Directed edges ``(4 n, 4)`` of simple quadrilaterals ``corners`` ``(n, 4, 2)`` (BEV ``x, z``), each
-    turned counter-clockwise (positive signed area in the x-z plane)."""
+    turned counter-clockwise (positive signed area in the x-z plane).
+    """
     corners = np.asarray(corners, dtype=np.float64).reshape(-1, 4, 2)
     x, z = corners[..., 0], corners[..., 1]
     nxt = [1, 2, 3, 0]  # np.roll(..., -1, axis=1)

@@ -71,7 +71,8 @@ class CameraLabels:
 
     def bevlab_file(self) -> np.ndarray:
         """bevlab's static uint16 label: bits ``0 ..`` ``layout.static_classes``, 6 FOV, 7 FOV & occluded,
-        8 unmapped."""
+        8 unmapped.
+        """
         masks = [self.static[c] for c in self.layout.static_classes]
         empty = np.zeros(self.fov.shape, dtype=bool)
         masks += [empty] * (BIT_FOV - len(masks))
@@ -95,7 +96,8 @@ def bev_patch_world(world_from_cam: np.ndarray, grid: BEVGrid, margin: float = 1
 def _in_front(points_world: np.ndarray, world_from_cam: np.ndarray, margin: float = 1.0) -> np.ndarray:
     """The points less than ``margin`` metres behind the camera plane or in front of it (the occlusion mask
     ignores points behind the camera: leaving those out first only saves transforming them; each kept point
-    is transformed exactly as before, row by row)."""
+    is transformed exactly as before, row by row).
+    """
     forward, centre = world_from_cam[:3, 2], world_from_cam[:3, 3]
     return points_world[points_world @ forward - centre @ forward > -margin]
 

@@ -36,7 +36,8 @@ def true_fov_mask(
 ) -> np.ndarray:
     """The FOV of docs/protocol.md ("Frames and grid"): the cell's ground point is in front of the camera
     (depth > 0.1 m) and projects into the image of size ``image_hw`` = (H, W). The grid is the camera's own
-    BEV frame."""
+    BEV frame.
+    """
     h = img_from_bev(np.asarray(intrinsics, dtype=np.float64), np.asarray(world_from_cam, dtype=np.float64))
     return fov_mask(h, grid, image_hw)
 

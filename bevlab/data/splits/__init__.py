@@ -33,7 +33,8 @@ def official_split(version: str) -> dict[str, list[str]]:
 
 def synthetic_split(dataroot: str | Path, version: str) -> dict[str, list[str]]:
     """The split file the synthetic generator wrote (``<dataroot>/<version>/bevlab_split.json``): ``train``,
-    ``val`` and, when the world has one, ``test``."""
+    ``val`` and, when the world has one, ``test``.
+    """
     path = Path(dataroot) / version / SYNTHETIC_SPLIT_FILE
     if not path.is_file():
         raise ValueError(f"split 'synthetic': no split file {path} (made by 'bevlab synth')")

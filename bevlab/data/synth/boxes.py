@@ -10,7 +10,8 @@ import numpy as np
 @dataclass
 class Boxes:
     """``n`` upright boxes. The length axis points along ``yaw`` (counter-clockwise from world x); the box
-    stands on the ground when ``center[:, 2] == size[:, 2] / 2``."""
+    stands on the ground when ``center[:, 2] == size[:, 2] / 2``.
+    """
 
     center: np.ndarray
     """``(n, 3)`` float64 box centres, world metres."""

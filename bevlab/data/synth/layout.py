@@ -46,7 +46,8 @@ ORIGIN_MARGIN = 200.0
 @dataclass
 class Road:
     """A road between junctions ``nodes[0]`` and ``nodes[1]``; offsets are metres left of the a -> b
-    centreline."""
+    centreline.
+    """
 
     index: int
     nodes: tuple[int, int]
@@ -77,7 +78,8 @@ class Road:
 
     def lane_offset(self, direction: int, k: int, left_hand: bool) -> float:
         """Offset of lane ``k`` (0 = next to the centre line) of travel ``direction`` (+1: a -> b,
-        -1: b -> a)."""
+        -1: b -> a).
+        """
         side = -1.0 if (direction > 0) != left_hand else 1.0
         return side * (k + 0.5) * self.lane_width
 
@@ -369,7 +371,8 @@ def _markings(roads: list[Road], style: dict) -> list[Marking]:
 
 def _crossing_quad(road: Road, s0: float, s1: float) -> np.ndarray:
     """Counter-clockwise quad ``(4, 2)``: edges 0-1 and 2-3 run along the road (at its right and left kerbs),
-    edges 3-0 (at ``s0``) and 1-2 (at ``s1``) across it, kerb to kerb."""
+    edges 3-0 (at ``s0``) and 1-2 (at ``s1``) across it, kerb to kerb.
+    """
     s = pl.arc_length(road.centerline)
     pts = pl.at(road.centerline, np.array([s0, s1]), s)
     t = pts[1] - pts[0]

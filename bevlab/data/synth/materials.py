@@ -34,7 +34,8 @@ class MaterialMap:
 
     def terrain(self, height: float):
         """The two-level ground of a world with kerbs: ``RAISED_MATERIALS`` stand ``height`` m above the
-        road (a ``raycast.Terrain``)."""
+        road (a ``raycast.Terrain``).
+        """
         from bevlab.data.synth.raycast import Terrain
 
         raised = np.zeros(256, dtype=bool)
@@ -117,7 +118,8 @@ def _zebra(canvas: _Canvas, quad: np.ndarray, stripe: float = 0.5) -> None:
 
 def build_material_map(location: Location, resolution: float, kerb_width: float = 0.0) -> MaterialMap:
     """Paint the town's ground (see the module docstring); ``kerb_width`` (m) of kerb stone outside the
-    drivable area's edge (0: none)."""
+    drivable area's edge (0: none).
+    """
     canvas = _Canvas(location.extent, resolution)
     canvas.polygon(location.static["walkway"], WALKWAY)
     if kerb_width > 0:

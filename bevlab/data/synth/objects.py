@@ -542,7 +542,8 @@ def _ego_leaders(pop: _Population, route: Route, ego_s: np.ndarray) -> None:
 
 def _parked_at_kerb(pop: _Population, roi, blocked) -> None:
     """Where a road side has no parking strip: vehicles standing at the kerb in the outer lane (parked cars,
-    delivery trucks, buses at a stop), ``kerb_stop_rate`` per 100 m of road side near the ego's path."""
+    delivery trucks, buses at a stop), ``kerb_stop_rate`` per 100 m of road side near the ego's path.
+    """
     loc = pop.loc
     for road in loc.roads:
         s = pl.arc_length(road.centerline)
@@ -605,7 +606,8 @@ def _barrier_rows(pop: _Population, roi, ego_xy: np.ndarray) -> None:
 def _keep_free(tracks: list[Track], fixed: list[np.ndarray], margin: float = 0.15) -> list[Track]:
     """Greedy: keep a track when it never overlaps an obstacle of ``fixed`` (footprints ``(T, 4, 2)`` over
     time, or ``(1, 4, 2)`` static) or a track kept before it; a track that does is replaced by the first of
-    its ``alternatives`` that does not (a vehicle that yields). Checked at up to 60 steps of the scene."""
+    its ``alternatives`` that does not (a vehicle that yields). Checked at up to 60 steps of the scene.
+    """
     if not tracks:
         return []
     group = [i for i, t in enumerate(tracks) for _ in range(1 + len(t.alternatives))]

@@ -85,7 +85,8 @@ def _tree(placer: _Placer, xy: np.ndarray, rng: np.random.Generator) -> None:
 
 def _rings(poly: Polygon) -> list[np.ndarray]:
     """Every ring of ``poly`` (exterior and holes), oriented so that the polygon lies on the left, resampled
-    every 0.5 m."""
+    every 0.5 m.
+    """
     poly = orient(poly)
     return [pl.resample(np.asarray(r.coords), 0.5) for r in (poly.exterior, *poly.interiors)]
 
@@ -215,7 +216,8 @@ def _street_trees(placer: _Placer, location, rng: np.random.Generator) -> None:
 
 def _along_kerbs(location, rng: np.random.Generator, gap: tuple[float, float], offset: float, keep_out):
     """Points ``(xy, road direction, side)`` every ``gap`` metres along each road side, ``offset`` metres
-    outside the road's edge, skipping points in ``keep_out``."""
+    outside the road's edge, skipping points in ``keep_out``.
+    """
     for road in location.roads:
         s = pl.arc_length(road.centerline)
         for side, width in ((1.0, road.left_width), (-1.0, road.right_width)):
@@ -231,7 +233,8 @@ def _along_kerbs(location, rng: np.random.Generator, gap: tuple[float, float], o
 
 def _street_furniture(placer: _Placer, location, rng: np.random.Generator, density: float) -> None:
     """Lamp posts, sign posts, bins at the kerb (0.35-0.5 m in), bollards at crossings, hedges behind the
-    walkways; ``density`` 1: a lamp post every 22-35 m of road side."""
+    walkways; ``density`` 1: a lamp post every 22-35 m of road side.
+    """
     drivable = location.drivable
     crossings = [Polygon(q) for q in location.crossings]
     keep_out = shapely.union_all([drivable.buffer(0.2), *[c.buffer(1.0) for c in crossings]])
@@ -303,7 +306,8 @@ def place_occluders(
     location, blocks: list[Polygon], rng: np.random.Generator, roadside: float = 0.0
 ) -> Boxes:
     """Buildings, walls and trees of a town; ``blocks`` are the areas outside walkways and car parks;
-    ``roadside`` > 0 adds street furniture (``_street_furniture``) at that density."""
+    ``roadside`` > 0 adds street furniture (``_street_furniture``) at that density.
+    """
     placer = _Placer()
     style = location.style
     for block in blocks:

@@ -110,7 +110,8 @@ class SynthParams:
 
     def to_dict(self) -> dict[str, Any]:
         """The fields as JSON values; realism fields at their defaults are left out (so the identity of a
-        folder written before they existed is unchanged)."""
+        folder written before they existed is unchanged).
+        """
         out = {}
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)

@@ -173,7 +173,8 @@ def _cast_batch(
 ) -> None:
     """Slab test of the boxes of ``batch`` (``(box, ray indices)``, in testing order) against their rays, all
     at once; updates ``hit = (t, index, axis, sign)`` in place exactly as testing them one after the other
-    would (the nearest entry wins, ties go to the box tested first)."""
+    would (the nearest entry wins, ties go to the box tested first).
+    """
     t, index, axis, sign = hit
     if len(batch) == 1:
         b, rows = batch[0]
@@ -273,7 +274,8 @@ def _terrain_hits(
 def face_normals(boxes: Boxes, hits: Hits, dirs: np.ndarray | None = None) -> np.ndarray:
     """``(n, 3)`` world outward normals of the box faces hit (``(0, 0, 1)`` on the ground, 0 for nothing).
 
-    Kerb faces (``Hits.surface == KERB``) face the ray (horizontal, against ``dirs``, which they need)."""
+    Kerb faces (``Hits.surface == KERB``) face the ray (horizontal, against ``dirs``, which they need).
+    """
     n = len(hits.t)
     out = np.zeros((n, 3))
     out[hits.index == GROUND, 2] = 1.0
@@ -297,7 +299,8 @@ def face_normals(boxes: Boxes, hits: Hits, dirs: np.ndarray | None = None) -> np
 
 def local_points(boxes: Boxes, hits: Hits, points: np.ndarray) -> np.ndarray:
     """``(n, 3)`` hit points in the coordinates of the box hit (length, width, up; origin at the box's base
-    centre), undefined where no box was hit."""
+    centre), undefined where no box was hit.
+    """
     out = np.zeros_like(points)
     on_box = hits.index >= 0
     if on_box.any():

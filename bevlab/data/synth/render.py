@@ -76,7 +76,8 @@ def scene_lighting(
     noise: tuple[float, float] = (0.008, 0.025),
 ) -> Lighting:
     """The lighting of one scene; ``haze`` and ``noise`` are the ranges of ``Lighting.haze`` and
-    ``Lighting.noise``."""
+    ``Lighting.noise``.
+    """
     overcast = rng.random() < 0.3
     elevation = np.deg2rad(rng.uniform(15, 70))
     azimuth = rng.uniform(-np.pi, np.pi)
@@ -204,7 +205,8 @@ def box_rectangles(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Per box, the pixel rectangle ``(u0, v0, u1, v1)`` (int, not clipped to any image; empty when
     ``u1 <= u0``) around the projection of the box clipped to depth > ``near``, with a pixel of margin, and a
-    lower bound of its depth."""
+    lower bound of its depth.
+    """
     corners = boxes.corners()  # n 8 3
     cam = corners @ cam_from_world[:3, :3].T + cam_from_world[:3, 3]
     rect = np.zeros((len(boxes), 4), dtype=np.int64)
@@ -235,7 +237,8 @@ def _candidates(
     boxes: Boxes, cam_from_world: np.ndarray, k: np.ndarray, hw: tuple[int, int], near: float = 0.05
 ):
     """Per box, the pixels of the rectangle around its projection (the box clipped to depth > ``near``), and a
-    lower bound of its depth."""
+    lower bound of its depth.
+    """
     h, w = hw
     rect, nearest = box_rectangles(boxes, cam_from_world, k, near)
     out = []
@@ -257,7 +260,8 @@ SUPERSAMPLE_ABOVE = np.deg2rad(2.0)
 
 def far_band(world_from_cam: np.ndarray, k: np.ndarray, hw: tuple[int, int]) -> tuple[int, int]:
     """The rows ``[r0, r1)`` of the far field: where a ray of the left, centre or right column meets level
-    ground beyond ``SUPERSAMPLE_DEPTH`` or rises less than ``SUPERSAMPLE_ABOVE`` above the horizon."""
+    ground beyond ``SUPERSAMPLE_DEPTH`` or rises less than ``SUPERSAMPLE_ABOVE`` above the horizon.
+    """
     h, w = hw
     v, u = np.mgrid[0:h, 0 : w : max(1, (w - 1) // 2)].astype(np.float64)
     pix = np.stack([u.ravel(), v.ravel(), np.ones(u.size)], 1)
@@ -310,6 +314,7 @@ def render(
         shadows: shadowed ground (None: no shadows).
         supersample: rays per pixel side in the far field (``far_band``; their colours are averaged).
         blur: std (pixels of this image) of a Gaussian lens blur (0: none).
+
     Returns:
         ``(H, W, 3)`` uint8 RGB and the hits of the rays through the pixel centres (``Hits.index`` indexes
         ``boxes``, ``Hits.point`` is set).

@@ -89,7 +89,8 @@ BASE_PARAMS = SynthParams(
 @dataclass(frozen=True)
 class ScaleShape:
     """Totals of a scale dataroot with ``scenes`` scenes: the trainval counts scaled by ``scenes / 850``
-    (at least 4 logs when there are 4 scenes, so that every location has scenes)."""
+    (at least 4 logs when there are 4 scenes, so that every location has scenes).
+    """
 
     scenes: int
 
@@ -124,7 +125,8 @@ def spread(total: int, parts: int) -> list[int]:
 
 def scene_names(scenes: int) -> list[str]:
     """The scale scenes' names: the 850 official v1.0-trainval names; fewer: PON train and val names in the
-    ratio of PON's split (at least one of each), so that the default split finds both stages."""
+    ratio of PON's split (at least one of each), so that the default split finds both stages.
+    """
     from bevlab.data.splits import pon_split
 
     if scenes >= TRAINVAL_COUNTS["scene"]:
@@ -407,7 +409,8 @@ class _SceneWriter:
 
     def _annotations(self, i: int, b: _BaseScene, samples: list[str], rows) -> None:
         """A subset of the base tracks holding ``annotations[i]`` boxes (when the base scene has fewer, copies
-        of its tracks moved by multiples of (37, -23) m follow), split into ``instances[i]`` instances."""
+        of its tracks moved by multiples of (37, -23) m follow), split into ``instances[i]`` instances.
+        """
         k_count, want_anns, want_inst = len(samples), self.annotations[i], self.instances[i]
         rng = np.random.default_rng([self.seed, i])
         tracks: list[tuple[str, list[tuple[int, dict]]]] = []
@@ -467,7 +470,8 @@ def _identity(shape: ScaleShape, seed: int, version: str, base: SynthParams) -> 
 
 def keyframe_tokens(scenes: int, seed: int = 0) -> list[list[str]]:
     """Per scene (in :func:`scene_names` order): the CAM_FRONT keyframe sample_data tokens a scale
-    dataroot of ``scenes`` scenes holds (computed, without reading the tables)."""
+    dataroot of ``scenes`` scenes holds (computed, without reading the tables).
+    """
     tok = _Tokens(seed)
     counts = spread(ScaleShape(scenes).total("sample"), scenes)
     return [[tok("sample_data", i, "CAM_FRONT", CAMERA_FRAMES_PER_KEYFRAME * k) for k in range(n)]

@@ -20,7 +20,8 @@ _SHIFT = 3  # cv2 fixed-point bits
 @dataclass
 class ShadowMap:
     """Shadowed ground cells of a square window: ``raster[i, j]`` covers
-    ``[x0 + j r, x0 + (j + 1) r) x [y0 + i r, y0 + (i + 1) r)``."""
+    ``[x0 + j r, x0 + (j + 1) r) x [y0 + i r, y0 + (i + 1) r)``.
+    """
 
     raster: np.ndarray
     """``(n, n)`` uint8, 1 in shadow."""
@@ -40,7 +41,8 @@ class ShadowMap:
 
 def shadow_polygons(boxes: Boxes, sun: np.ndarray) -> list[np.ndarray]:
     """Per box, the ``(k, 2)`` convex ground polygon of its shadow (world metres); ``sun`` points to the
-    sun."""
+    sun.
+    """
     elevation = np.arcsin(np.clip(sun[2] / np.linalg.norm(sun), -1.0, 1.0))
     away = -sun[:2] / max(np.linalg.norm(sun[:2]), 1e-9) / np.tan(max(elevation, np.deg2rad(5.0)))
     feet = boxes.footprints()  # n 4 2
@@ -62,7 +64,8 @@ def build_shadow_map(
     polygons: list[np.ndarray] | None = None,
 ) -> ShadowMap:
     """The shadows of ``boxes`` within ``radius`` metres (a square window) of ``centre`` ``(2,)``;
-    ``polygons`` are precomputed ``shadow_polygons(boxes, sun)`` if given."""
+    ``polygons`` are precomputed ``shadow_polygons(boxes, sun)`` if given.
+    """
     x0, y0 = float(centre[0] - radius), float(centre[1] - radius)
     n = int(np.ceil(2 * radius / resolution))
     raster = np.zeros((n, n), dtype=np.uint8)

@@ -36,7 +36,8 @@ class Route:
 
 def _connector(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Cubic Bezier through a junction from the end of lane ``a`` to the start of lane ``b`` (without the
-    end points)."""
+    end points).
+    """
     p0, p3 = a[-1], b[0]
     t0 = (a[-1] - a[-2]) / np.linalg.norm(a[-1] - a[-2])
     t1 = (b[1] - b[0]) / np.linalg.norm(b[1] - b[0])

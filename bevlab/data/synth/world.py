@@ -283,7 +283,8 @@ def _visibility(
     world_from_cam: np.ndarray, rig: Rig, objects: Boxes, every: Boxes, terrain: Terrain | None = None
 ) -> dict[int, float]:
     """Fraction of 27 points spread through each object whose line of sight from the camera meets that object
-    first and that project into the image."""
+    first and that project into the image.
+    """
     if not len(objects):
         return {}
     g = np.array([-0.42, 0.0, 0.42])
@@ -324,5 +325,6 @@ def _visibility(
 
 def build_world(preset: str | SynthParams = "small", seed: int = 0, **overrides) -> World:
     """The world of a preset (name or ``SynthParams``) and seed; ``overrides`` as for ``resolve_params``
-    (``scenes``, ``samples_per_scene``, ``image_size``)."""
+    (``scenes``, ``samples_per_scene``, ``image_size``).
+    """
     return World(resolve_params(preset, **overrides), seed)

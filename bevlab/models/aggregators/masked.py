@@ -22,7 +22,8 @@ def _check(x: torch.Tensor, mask: torch.Tensor, who: str) -> torch.Tensor:
 
 class ReferenceOnly(TemporalAggregator):
     """No temporal aggregation (the paper's rows without "Temp"): the network encodes the reference frame
-    only, so no ego poses are needed. ``forward`` receives that single frame and masks it by its FOV."""
+    only, so no ego poses are needed. ``forward`` receives that single frame and masks it by its FOV.
+    """
 
     reference_only = True
 

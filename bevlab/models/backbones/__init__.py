@@ -1,5 +1,6 @@
 """Backbones: shared image encoders at output stride 8 with a stride-4 skip
-(:class:`~bevlab.models.Backbone`)."""
+(:class:`~bevlab.models.Backbone`).
+"""
 
 from bevlab.models.backbones.deeplab import DeepLabV3PlusResNet50
 from bevlab.models.backbones.resnet import ResNetBackbone

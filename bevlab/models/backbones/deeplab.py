@@ -23,7 +23,8 @@ from bevlab.models.layers import conv_bn_relu
 def _aspp_class() -> type:
     """``_ASPP``: torchvision's ASPP (same parameter names, so its weights load) that also trains on a single
     image: the image-pooling branch's BatchNorm sees one value per channel then, so it uses its running
-    statistics. Made on first use (it subclasses a torchvision class)."""
+    statistics. Made on first use (it subclasses a torchvision class).
+    """
     from torchvision.models.segmentation.deeplabv3 import ASPP
 
     class _ASPP(ASPP):

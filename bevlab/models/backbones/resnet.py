@@ -38,7 +38,8 @@ IMAGENET_STD = (0.229, 0.224, 0.225)
 
 def _dilate_basic_stage(stage: nn.Sequential, dilation: int, previous: int) -> None:
     """Turn a stride-2 stage of BasicBlocks into a stride-1 dilated one (torchvision does it for
-    Bottlenecks)."""
+    Bottlenecks).
+    """
     from torchvision.models.resnet import BasicBlock
 
     for i, block in enumerate(stage):

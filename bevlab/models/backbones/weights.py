@@ -98,7 +98,8 @@ def load_into(
 
 def freeze(module: nn.Module) -> None:
     """Stop gradients into ``module`` and keep its BatchNorm layers in eval mode (see
-    :func:`keep_frozen_bn`)."""
+    :func:`keep_frozen_bn`).
+    """
     for p in module.parameters():
         p.requires_grad_(False)
     for m in module.modules():
@@ -118,7 +119,8 @@ def keep_frozen_bn(module: nn.Module) -> None:
 
     Frozen: marked by :func:`freeze`, or affine parameters that take no gradient, which survive
     ``SyncBatchNorm.convert_sync_batchnorm`` (``--trainer.sync_batchnorm true`` replaces the layers and drops
-    the mark, not the parameters)."""
+    the mark, not the parameters).
+    """
     for m in module.modules():
         if getattr(m, "_bevlab_frozen", False) or _frozen_affine(m):
             m.eval()

@@ -50,7 +50,8 @@ def test_starts_as_the_masked_mean():
 
 def test_the_attention_by_hand():
     """1x1 scoring network in numpy: s_f = w2 . relu(W1 [x_f, x_f - mean] + b1) + b2, softmax over the frames
-    that see each cell."""
+    that see each cell.
+    """
     agg = trained(2, seed=3, kernel_size=1).double()
     g = torch.Generator().manual_seed(0)
     x = torch.randn(2, 3, 2, 3, 4, generator=g, dtype=torch.float64) * 2 - 1

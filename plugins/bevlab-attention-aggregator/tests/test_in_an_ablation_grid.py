@@ -18,7 +18,8 @@ from bevlab.config_files import find_config  # noqa: E402
 
 def test_the_shipped_grid_puts_the_aggregator_next_to_the_masked_max(tmp_path):
     """The package's grid (bevlab_attention_aggregator:ablation) names bevlab's quickstart and this package's
-    overlay by name; its attention row resolves as `bevlab fit` runs it; the table shows the aggregator."""
+    overlay by name; its attention row resolves as `bevlab fit` runs it; the table shows the aggregator.
+    """
     grid = load_grid(find_config("bevlab_attention_aggregator:ablation"))
     assert "Aggregator" in grid.columns and grid.column_options["Hidden"] == "model.aggregator.hidden"
     runs = plan_runs(grid, tmp_path / "out", seeds=[0])

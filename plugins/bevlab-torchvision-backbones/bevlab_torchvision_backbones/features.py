@@ -46,7 +46,8 @@ def block_strides(features: nn.Sequential, probe: int = 64) -> list[tuple[int, i
 
 def dilate(blocks: nn.Sequential) -> None:
     """Turn the strided convolutions of ``blocks`` into stride 1 and dilate every later spatial convolution,
-    so the output keeps the input's stride (the DeepLab trick; the weights stay valid)."""
+    so the output keeps the input's stride (the DeepLab trick; the weights stay valid).
+    """
     dilation = 1
     for conv in (m for m in blocks.modules() if isinstance(m, nn.Conv2d)):
         if conv.stride != (1, 1):

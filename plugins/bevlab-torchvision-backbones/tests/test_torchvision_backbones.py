@@ -49,7 +49,8 @@ def test_projections():
 @pytest.mark.parametrize("extra_stages", [1, 2])
 def test_the_dilated_trunk_is_the_strided_one_sampled_densely(extra_stages):
     """A trous: with strided convolutions made stride 1 and later ones dilated, every other output cell is the
-    strided trunk's output exactly (MobileNetV2: no squeeze-excitation, whose global pooling would differ)."""
+    strided trunk's output exactly (MobileNetV2: no squeeze-excitation, whose global pooling would differ).
+    """
     torch.manual_seed(0)
     strided = torchvision.models.mobilenet_v2().features
     for m in strided.modules():  # BatchNorm statistics of real activations (random init fades them to ~0)
