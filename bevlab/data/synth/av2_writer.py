@@ -1,5 +1,6 @@
-"""Write the world in the Argoverse 2 sensor-dataset layout (``AV2SensorDataLoader`` and
-``ArgoverseStaticMap`` read it).
+"""Write the world in the Argoverse 2 sensor-dataset layout that ``AV2SensorDataLoader`` reads.
+
+``ArgoverseStaticMap`` reads the maps of each log.
 
 ``<root>/<train|val>/<log_id>/``: ``annotations.feather`` (cuboids per LiDAR sweep, ego frame),
 ``city_SE3_egovehicle.feather`` (a pose per sweep, z = 0: no hills), ``calibration/intrinsics.feather`` and
@@ -34,6 +35,7 @@ MAP_MARGIN = 100.0
 
 
 def log_id(world: World, index: int) -> str:
+    """The Argoverse 2 log id (a UUID string) of scene ``index``; its folder is ``<split>/<log_id>/``."""
     return uuid_for(world.seed, "av2-log", index)
 
 

@@ -9,8 +9,10 @@ import numpy as np
 
 @dataclass
 class Boxes:
-    """``n`` upright boxes. The length axis points along ``yaw`` (counter-clockwise from world x); the box
-    stands on the ground when ``center[:, 2] == size[:, 2] / 2``.
+    """``n`` upright boxes in world metres, as parallel per-box arrays.
+
+    The length axis points along ``yaw`` (counter-clockwise from world x); the box stands on the ground when
+    ``center[:, 2] == size[:, 2] / 2``.
     """
 
     center: np.ndarray
@@ -27,6 +29,11 @@ class Boxes:
     """``(n,)`` int64 instance index (objects) or occluder index (occluders)."""
 
     def __post_init__(self) -> None:
+        """Cast the fields to the shapes and dtypes above; an ``ident`` of wrong length becomes ``arange(n)``.
+
+        Raises:
+            ValueError: a field does not hold ``n = len(yaw)`` entries of the shape above.
+        """
         n = len(self.yaw)
         self.center = np.asarray(self.center, dtype=np.float64).reshape(n, 3)
         self.size = np.asarray(self.size, dtype=np.float64).reshape(n, 3)
@@ -38,14 +45,17 @@ class Boxes:
         self.ident = np.asarray(self.ident, dtype=np.int64)
 
     def __len__(self) -> int:
+        """The number of boxes ``n``."""
         return len(self.yaw)
 
     @classmethod
     def empty(cls) -> Boxes:
+        """No boxes (``n = 0``)."""
         return cls(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), np.zeros(0, dtype=str), np.zeros((0, 3)))
 
     @classmethod
     def concat(cls, parts: list[Boxes]) -> Boxes:
+        """The boxes of ``parts`` one after another, ``ident`` kept as it is; no parts give ``empty()``."""
         parts = [p for p in parts if len(p)]
         if not parts:
             return cls.empty()
@@ -57,6 +67,7 @@ class Boxes:
         )
 
     def subset(self, index: np.ndarray) -> Boxes:
+        """The boxes picked by ``index`` (integer indices, or an ``(n,)`` bool mask), ``ident`` kept."""
         return Boxes(
             self.center[index],
             self.size[index],

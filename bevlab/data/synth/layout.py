@@ -45,8 +45,9 @@ ORIGIN_MARGIN = 200.0
 
 @dataclass
 class Road:
-    """A road between junctions ``nodes[0]`` and ``nodes[1]``; offsets are metres left of the a -> b
-    centreline.
+    """A road from junction a = ``nodes[0]`` to junction b = ``nodes[1]``, in world metres.
+
+    Offsets across it are metres to the left of the a -> b centreline (negative: to the right).
     """
 
     index: int
@@ -66,29 +67,42 @@ class Road:
 
     @property
     def length(self) -> float:
+        """Arc length of the whole centreline, junction centre to junction centre (metres)."""
         return float(pl.arc_length(self.centerline)[-1])
 
     @property
     def left_width(self) -> float:
+        """Paved width left of the a -> b centreline: its lanes plus any parking strip (metres)."""
         return self.lanes * self.lane_width + (self.parking_width if self.parking[0] else 0.0)
 
     @property
     def right_width(self) -> float:
+        """Paved width right of the a -> b centreline: its lanes plus any parking strip (metres)."""
         return self.lanes * self.lane_width + (self.parking_width if self.parking[1] else 0.0)
 
     def lane_offset(self, direction: int, k: int, left_hand: bool) -> float:
-        """Offset of lane ``k`` (0 = next to the centre line) of travel ``direction`` (+1: a -> b,
-        -1: b -> a).
+        """Offset of a lane's centre line from the a -> b centreline (metres, positive to the left).
+
+        Args:
+            direction: direction of travel, +1 for a -> b, -1 for b -> a.
+            k: lane index, 0 next to the centre line.
+            left_hand: traffic drives on the left (Singapore), not the right (Boston).
+
+        Returns:
+            The signed offset, as ``polyline.offset`` takes it.
         """
         side = -1.0 if (direction > 0) != left_hand else 1.0
         return side * (k + 0.5) * self.lane_width
 
     def segment_line(self) -> np.ndarray:
+        """``(m, 2)`` centreline between the junctions, arc lengths ``s_start`` to ``s_end``."""
         return pl.substring(self.centerline, self.s_start, self.s_end)
 
 
 @dataclass
 class Junction:
+    """Where the ``arms`` meet at lattice node ``node``; their segments start ``radius`` m from ``center``."""
+
     node: int
     center: np.ndarray
     radius: float
@@ -99,6 +113,8 @@ class Junction:
 
 @dataclass
 class Carpark:
+    """A rectangular car park beside a road, reached by a driveway (metres; ``width`` along the road)."""
+
     polygon: Polygon
     origin: np.ndarray
     """Centre of the edge facing the road."""
@@ -131,6 +147,8 @@ class LanePiece:
 
 @dataclass
 class Marking:
+    """A painted line along road segment ``road`` (its road index), as in the nuScenes divider layers."""
+
     line: np.ndarray
     """``(n, 2)`` polyline."""
     kind: str
@@ -172,7 +190,7 @@ class Location:
 
     @property
     def canvas_edge(self) -> tuple[float, float]:
-        """nuScenes map canvas size (metres): the town plus a margin."""
+        """The nuScenes map canvas size ``(x, y)`` in metres from the world origin: the town plus a margin."""
         return (
             float(np.ceil(self.extent[2] + ORIGIN_MARGIN)),
             float(np.ceil(self.extent[3] + ORIGIN_MARGIN)),
@@ -188,6 +206,7 @@ class Location:
         return out
 
     def lane_end_node(self, piece: int) -> int:
+        """The junction (node index) where travel along lane piece ``piece`` ends."""
         lane = self.lanes[piece]
         a, b = self.roads[lane.road].nodes
         return b if lane.direction > 0 else a
@@ -370,8 +389,10 @@ def _markings(roads: list[Road], style: dict) -> list[Marking]:
 
 
 def _crossing_quad(road: Road, s0: float, s1: float) -> np.ndarray:
-    """Counter-clockwise quad ``(4, 2)``: edges 0-1 and 2-3 run along the road (at its right and left kerbs),
-    edges 3-0 (at ``s0``) and 1-2 (at ``s1``) across it, kerb to kerb.
+    """The pedestrian crossing over ``road`` between arc lengths ``s0`` and ``s1``: a quad ``(4, 2)``.
+
+    The quad is counter-clockwise: edges 0-1 and 2-3 run along the road (at its right and left kerbs),
+    edges 3-0 (at ``s0``) and 1-2 (at ``s1``) across it, kerb to kerb. Corners are snapped to ``GRID``.
     """
     s = pl.arc_length(road.centerline)
     pts = pl.at(road.centerline, np.array([s0, s1]), s)

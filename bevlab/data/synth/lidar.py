@@ -22,6 +22,8 @@ RANGE_NOISE = 0.01
 
 @dataclass
 class Sweep:
+    """The ``n`` returns of one sweep (metres); rays that hit nothing within ``max_range`` are left out."""
+
     points_world: np.ndarray
     """``(n, 3)`` world coordinates of the returns."""
     points_sensor: np.ndarray

@@ -27,14 +27,26 @@ _SHIFT = 3  # cv2 fixed-point bits
 
 @dataclass
 class MaterialMap:
+    """The ground-material raster of a town, its row index growing with world y.
+
+    Cell ``(i, j)`` covers world x in ``[x0 + j r, x0 + (j + 1) r)`` and y in ``[y0 + i r, y0 + (i + 1) r)``
+    (metres), where ``(x0, y0) = origin`` and ``r = resolution``.
+    """
+
     raster: np.ndarray
     """``(rows, cols)`` uint8 material ids."""
     origin: tuple[float, float]
     resolution: float
 
     def terrain(self, height: float):
-        """The two-level ground of a world with kerbs: ``RAISED_MATERIALS`` stand ``height`` m above the
-        road (a ``raycast.Terrain``).
+        """The two-level ground of a world with kerbs, for the ray caster.
+
+        Args:
+            height: how far (metres) cells of ``RAISED_MATERIALS`` stand above the road; ``TERRAIN`` also
+                outside the raster.
+
+        Returns:
+            A ``raycast.Terrain`` over this raster.
         """
         from bevlab.data.synth.raycast import Terrain
 
@@ -117,8 +129,15 @@ def _zebra(canvas: _Canvas, quad: np.ndarray, stripe: float = 0.5) -> None:
 
 
 def build_material_map(location: Location, resolution: float, kerb_width: float = 0.0) -> MaterialMap:
-    """Paint the town's ground (see the module docstring); ``kerb_width`` (m) of kerb stone outside the
-    drivable area's edge (0: none).
+    """Paint the town's ground materials in the order of the module docstring.
+
+    Args:
+        location: the town.
+        resolution: cell size, metres.
+        kerb_width: width (metres) of kerb stone just outside the drivable area's edge; 0 for none.
+
+    Returns:
+        The raster over ``location.extent``.
     """
     canvas = _Canvas(location.extent, resolution)
     canvas.polygon(location.static["walkway"], WALKWAY)

@@ -100,14 +100,17 @@ def static_tables() -> dict[str, list[dict]]:
 
 
 def log_token(world: World, index: int) -> str:
+    """The token of scene ``index``'s ``log`` record (one log per scene)."""
     return token(world.seed, "log", index)
 
 
 def map_token(world: World, location: str) -> str:
+    """The token of ``location``'s ``map`` record, also the name of its raster ``maps/<token>.png``."""
     return token(world.seed, "map", location)
 
 
 def map_table(world: World) -> list[dict]:
+    """The ``map`` table: a ``semantic_prior`` record per location with scenes, listing their logs."""
     return [
         {
             "category": "semantic_prior",

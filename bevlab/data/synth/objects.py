@@ -24,6 +24,8 @@ from bevlab.data.synth.trajectory import Route, drive, random_route
 
 @dataclass(frozen=True)
 class Category:
+    """An object category: its nuScenes name, typical size, Argoverse 2 name and colour palette."""
+
     name: str
     """nuScenes category."""
     size: tuple[float, float, float]
@@ -541,8 +543,10 @@ def _ego_leaders(pop: _Population, route: Route, ego_s: np.ndarray) -> None:
 
 
 def _parked_at_kerb(pop: _Population, roi, blocked) -> None:
-    """Where a road side has no parking strip: vehicles standing at the kerb in the outer lane (parked cars,
-    delivery trucks, buses at a stop), ``kerb_stop_rate`` per 100 m of road side near the ego's path.
+    """Vehicles standing at the kerb in the outer lane, where a road side has no parking strip.
+
+    Parked cars, delivery trucks and buses at a stop, ``kerb_stop_rate`` per 100 m of road side near the ego's
+    path.
     """
     loc = pop.loc
     for road in loc.roads:
@@ -604,9 +608,11 @@ def _barrier_rows(pop: _Population, roi, ego_xy: np.ndarray) -> None:
 
 
 def _keep_free(tracks: list[Track], fixed: list[np.ndarray], margin: float = 0.15) -> list[Track]:
-    """Greedy: keep a track when it never overlaps an obstacle of ``fixed`` (footprints ``(T, 4, 2)`` over
-    time, or ``(1, 4, 2)`` static) or a track kept before it; a track that does is replaced by the first of
-    its ``alternatives`` that does not (a vehicle that yields). Checked at up to 60 steps of the scene.
+    """Greedily keep the tracks that never overlap an obstacle of ``fixed`` or a track kept before them.
+
+    ``fixed`` holds footprints ``(T, 4, 2)`` over time, or ``(1, 4, 2)`` static. A track that overlaps is
+    replaced by the first of its ``alternatives`` that does not (a vehicle that yields). Footprints are grown
+    by ``margin`` metres on every side and checked at up to 60 steps of the scene.
     """
     if not tracks:
         return []
@@ -664,13 +670,19 @@ def populate(
     """Traffic of one scene near the ego's path.
 
     Args:
+        location: the town.
+        rng: the scene's traffic stream; every random choice is drawn from it.
         times: ``(T,)`` seconds of the scene's steps.
-        ego_xy: ``(T, 2)`` the ego path (objects are placed within ``reach`` metres of it).
+        ego_xy: ``(T, 2)`` the ego path, world metres.
         ego_footprints: ``(T, 4, 2)`` the ego's footprint at each step (nothing may overlap it).
         density: multiplier of every kind of traffic.
+        reach: objects are placed within this many metres of the ego path.
         mix: a ``MIXES`` name.
         kerbside: kerb-side parking (``SynthParams.kerbside_parking``).
         ego_route: the ego's route and arc lengths ``(T,)`` on it (for vehicles ahead of it).
+
+    Returns:
+        The tracks; none overlaps another, the ego or a solid occluder (checked at up to 60 steps).
     """
     roi = (
         shapely.linestrings(ego_xy).buffer(reach)

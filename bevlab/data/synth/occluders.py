@@ -1,6 +1,7 @@
-"""Static occluders of a town: buildings along the blocks, walls, street and park trees (upright boxes), and
-optionally street furniture: lamp posts, sign posts and plates, bollards and bins at the kerb, hedges at the
-back of the walkways.
+"""Static occluders of a town as upright boxes: buildings, walls, trees and optionally street furniture.
+
+Buildings stand along the blocks, trees along the streets and in parks. Street furniture is lamp posts, sign
+posts and plates, bollards and bins at the kerb, and hedges at the back of the walkways.
 
 Occluder ``Boxes.name`` is one of ``OCCLUDER_KINDS``. They are not annotated (nuScenes and Argoverse 2 do not
 annotate buildings, trees or street furniture) but they block the camera and the LiDAR, so the BEV labels have
@@ -84,9 +85,7 @@ def _tree(placer: _Placer, xy: np.ndarray, rng: np.random.Generator) -> None:
 
 
 def _rings(poly: Polygon) -> list[np.ndarray]:
-    """Every ring of ``poly`` (exterior and holes), oriented so that the polygon lies on the left, resampled
-    every 0.5 m.
-    """
+    """Every ring of ``poly`` (exterior and holes), resampled every 0.5 m, with the polygon on its left."""
     poly = orient(poly)
     return [pl.resample(np.asarray(r.coords), 0.5) for r in (poly.exterior, *poly.interiors)]
 
@@ -215,8 +214,10 @@ def _street_trees(placer: _Placer, location, rng: np.random.Generator) -> None:
 
 
 def _along_kerbs(location, rng: np.random.Generator, gap: tuple[float, float], offset: float, keep_out):
-    """Points ``(xy, road direction, side)`` every ``gap`` metres along each road side, ``offset`` metres
-    outside the road's edge, skipping points in ``keep_out``.
+    """Yield points ``(xy, t, side)`` along each road side, ``offset`` metres outside the road's edge.
+
+    Consecutive points are a uniform draw from the ``gap`` range (metres) apart. ``t`` is the unit a -> b
+    direction of the road, ``side`` +1 on its left and -1 on its right; points in ``keep_out`` are skipped.
     """
     for road in location.roads:
         s = pl.arc_length(road.centerline)
@@ -232,8 +233,10 @@ def _along_kerbs(location, rng: np.random.Generator, gap: tuple[float, float], o
 
 
 def _street_furniture(placer: _Placer, location, rng: np.random.Generator, density: float) -> None:
-    """Lamp posts, sign posts, bins at the kerb (0.35-0.5 m in), bollards at crossings, hedges behind the
-    walkways; ``density`` 1: a lamp post every 22-35 m of road side.
+    """Lamp posts, sign posts, bins at the kerb, bollards at crossings and hedges behind the walkways.
+
+    The kerb-side ones stand 0.35-0.5 m outside the road's edge. ``density`` scales them all: at 1, a lamp
+    post every 22-35 m of road side.
     """
     drivable = location.drivable
     crossings = [Polygon(q) for q in location.crossings]
@@ -305,8 +308,16 @@ def _street_furniture(placer: _Placer, location, rng: np.random.Generator, densi
 def place_occluders(
     location, blocks: list[Polygon], rng: np.random.Generator, roadside: float = 0.0
 ) -> Boxes:
-    """Buildings, walls and trees of a town; ``blocks`` are the areas outside walkways and car parks;
-    ``roadside`` > 0 adds street furniture (``_street_furniture``) at that density.
+    """Buildings, walls and trees of a town, and its street furniture when ``roadside > 0``.
+
+    Args:
+        location: the town (a ``layout.Location``); its ``style`` sets the densities.
+        blocks: the areas outside the walkways and car parks, where buildings, walls and parks go.
+        rng: the stream every random choice is drawn from.
+        roadside: density of the street furniture (``_street_furniture``); 0 for none.
+
+    Returns:
+        The occluders, ``name`` one of ``OCCLUDER_KINDS`` and ``ident`` their index.
     """
     placer = _Placer()
     style = location.style

@@ -80,6 +80,11 @@ class SynthParams:
     """Buildings, trees, street furniture and objects cast sun shadows on the ground."""
 
     def __post_init__(self) -> None:
+        """Check the ranges of the fields.
+
+        Raises:
+            ValueError: a field is out of range (``scenes`` < 1, an unknown ``layout``, ...).
+        """
         checks = {
             "scenes": self.scenes >= 1,
             "samples_per_scene": self.samples_per_scene >= 1,
@@ -109,8 +114,9 @@ class SynthParams:
         return STEPS_PER_KEYFRAME * (self.samples_per_scene - 1) + 1
 
     def to_dict(self) -> dict[str, Any]:
-        """The fields as JSON values; realism fields at their defaults are left out (so the identity of a
-        folder written before they existed is unchanged).
+        """The fields as JSON values, tuples as lists; realism fields at their defaults are left out.
+
+        Leaving them out keeps the identity of a folder written before they existed unchanged.
         """
         out = {}
         for f in dataclasses.fields(self):

@@ -71,6 +71,8 @@ class Terrain:
 
 @dataclass
 class Hits:
+    """The nearest hit of each of ``n`` rays, as ``cast`` returns it."""
+
     t: np.ndarray
     """``(n,)`` ray parameter of the nearest hit (inf for none)."""
     index: np.ndarray
@@ -171,9 +173,11 @@ def _cast_batch(
     hit: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
     max_t: float,
 ) -> None:
-    """Slab test of the boxes of ``batch`` (``(box, ray indices)``, in testing order) against their rays, all
-    at once; updates ``hit = (t, index, axis, sign)`` in place exactly as testing them one after the other
-    would (the nearest entry wins, ties go to the box tested first).
+    """Slab-test the boxes of ``batch`` against their rays all at once, updating ``hit`` in place.
+
+    ``batch`` holds ``(box, ray indices)`` in testing order. ``hit = (t, index, axis, sign)`` ends up exactly
+    as testing the boxes one after the other would leave it (the nearest entry wins, ties go to the box
+    tested first).
     """
     t, index, axis, sign = hit
     if len(batch) == 1:
@@ -298,8 +302,9 @@ def face_normals(boxes: Boxes, hits: Hits, dirs: np.ndarray | None = None) -> np
 
 
 def local_points(boxes: Boxes, hits: Hits, points: np.ndarray) -> np.ndarray:
-    """``(n, 3)`` hit points in the coordinates of the box hit (length, width, up; origin at the box's base
-    centre), undefined where no box was hit.
+    """``(n, 3)`` hit points in the frame of the box hit: length, width and up axes, metres.
+
+    The origin is the centre of the box's base; rows of rays that hit no box are undefined.
     """
     out = np.zeros_like(points)
     on_box = hits.index >= 0

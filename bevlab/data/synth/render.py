@@ -55,6 +55,8 @@ VEHICLES = (
 
 @dataclass
 class Lighting:
+    """The lighting of one scene: sun, ambient light, sky colours, haze, exposure and sensor noise."""
+
     sun: np.ndarray
     """Unit vector towards the sun, world."""
     sun_strength: float
@@ -75,8 +77,12 @@ def scene_lighting(
     haze: tuple[float, float] = (150.0, 400.0),
     noise: tuple[float, float] = (0.008, 0.025),
 ) -> Lighting:
-    """The lighting of one scene; ``haze`` and ``noise`` are the ranges of ``Lighting.haze`` and
-    ``Lighting.noise``.
+    """Draw the lighting of one scene, overcast or sunny.
+
+    Args:
+        rng: the stream every random choice is drawn from.
+        haze: range (metres) that ``Lighting.haze`` is drawn from.
+        noise: range (0-1 scale) that ``Lighting.noise`` is drawn from.
     """
     overcast = rng.random() < 0.3
     elevation = np.deg2rad(rng.uniform(15, 70))
@@ -118,6 +124,7 @@ def value_noise(x: np.ndarray, y: np.ndarray, scale: float, seed: int = 0) -> np
 
 
 def ground_palette(style: dict) -> dict[int, np.ndarray]:
+    """``(3,)`` base RGB in [0, 1] of every ground material id, from a location's ``style``."""
     a = style["asphalt"]
     w = 0.60 + style["walkway_tint"]
     g = style["terrain_green"]
@@ -203,9 +210,17 @@ _EDGES = np.array([(a, b) for a in range(8) for b in range(a + 1, 8) if bin(a ^ 
 def box_rectangles(
     boxes: Boxes, cam_from_world: np.ndarray, k: np.ndarray, near: float = 0.05
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Per box, the pixel rectangle ``(u0, v0, u1, v1)`` (int, not clipped to any image; empty when
-    ``u1 <= u0``) around the projection of the box clipped to depth > ``near``, with a pixel of margin, and a
-    lower bound of its depth.
+    """Per box, the pixel rectangle around its projection and a lower bound of its depth.
+
+    Args:
+        boxes: the ``n`` boxes.
+        cam_from_world: 4x4 world-to-camera transform (OpenCV axes).
+        k: 3x3 intrinsics.
+        near: the boxes are clipped to camera depth > ``near`` (metres) before projecting.
+
+    Returns:
+        ``(n, 4)`` int64 rectangles ``(u0, v0, u1, v1)`` in pixels, with a pixel of margin, not clipped to any
+        image (empty when ``u1 <= u0``), and ``(n,)`` lower bounds of the boxes' camera depth (metres, >= 0).
     """
     corners = boxes.corners()  # n 8 3
     cam = corners @ cam_from_world[:3, :3].T + cam_from_world[:3, 3]
@@ -236,8 +251,9 @@ def box_rectangles(
 def _candidates(
     boxes: Boxes, cam_from_world: np.ndarray, k: np.ndarray, hw: tuple[int, int], near: float = 0.05
 ):
-    """Per box, the pixels of the rectangle around its projection (the box clipped to depth > ``near``), and a
-    lower bound of its depth.
+    """Per box, the flat indices of the pixels of its ``box_rectangles`` rectangle, and its depth bound.
+
+    The rectangles are clipped to the ``hw`` image; pixel ``(v, u)`` has the index ``v * W + u``.
     """
     h, w = hw
     rect, nearest = box_rectangles(boxes, cam_from_world, k, near)
@@ -259,8 +275,10 @@ SUPERSAMPLE_ABOVE = np.deg2rad(2.0)
 
 
 def far_band(world_from_cam: np.ndarray, k: np.ndarray, hw: tuple[int, int]) -> tuple[int, int]:
-    """The rows ``[r0, r1)`` of the far field: where a ray of the left, centre or right column meets level
-    ground beyond ``SUPERSAMPLE_DEPTH`` or rises less than ``SUPERSAMPLE_ABOVE`` above the horizon.
+    """The image rows ``[r0, r1)`` of the far field; ``(0, 0)`` when there are none.
+
+    They are the rows where a ray of the left, centre or right column meets level ground beyond
+    ``SUPERSAMPLE_DEPTH`` or rises less than ``SUPERSAMPLE_ABOVE`` above the horizon.
     """
     h, w = hw
     v, u = np.mgrid[0:h, 0 : w : max(1, (w - 1) // 2)].astype(np.float64)
@@ -308,8 +326,14 @@ def render(
 
     Args:
         world_from_cam: 4x4 camera pose (OpenCV axes).
-        k: 3x3 intrinsics; hw: (H, W).
+        k: 3x3 intrinsics.
+        hw: image size ``(H, W)``, pixels.
         boxes: every box that may be visible (objects and occluders).
+        materials: the town's ground-material raster.
+        palette: base colours of the ground materials (``ground_palette``).
+        light: the scene's lighting.
+        rng: the stream the sensor noise is drawn from.
+        max_distance: rays end at this camera depth (metres); boxes centred beyond half of it are skipped.
         terrain: a two-level ground with kerbs (None: flat).
         shadows: shadowed ground (None: no shadows).
         supersample: rays per pixel side in the far field (``far_band``; their colours are averaged).

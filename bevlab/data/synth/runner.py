@@ -141,12 +141,19 @@ def generate(
         fmt: ``"nuscenes"`` (a nuScenes dataroot with ``<version>/``) or ``"av2"`` (``train/``, ``val/``,
             ``test/``).
         preset: ``tiny``, ``small`` or ``benchmark`` (see ``bevlab.data.synth.presets``).
-        scenes, samples_per_scene, image_size: override the preset (``image_size`` is ``(H, W)`` of the camera
-            of the chosen format).
+        scenes: number of scenes, overriding the preset's.
+        samples_per_scene: 2 Hz keyframes per scene (av2 writes the 10 Hz sweeps), overriding the preset's.
+        image_size: ``(H, W)`` in pixels of the camera of the chosen format, overriding the preset's.
         seed: the world's seed; the same seed gives the same world in both formats and identical files.
         version: nuScenes table folder name (ignored for av2).
         workers: processes rendering scenes in parallel (the output does not depend on it).
         progress: show a rich progress bar.
+
+    Raises:
+        SynthError: an unknown format or preset; an invalid override, ``workers`` or ``version``; an ``out``
+            that holds something else or was written with other arguments.
+        WriteError: ``out`` is not a folder or cannot be created, or another process is writing into it.
+        RuntimeError: writing a scene failed (the message names the scene; the cause is chained).
     """
     if fmt not in FORMATS:
         raise SynthError(f"synth: unknown format {fmt!r}; choose one of {', '.join(FORMATS)}")

@@ -88,17 +88,21 @@ BASE_PARAMS = SynthParams(
 
 @dataclass(frozen=True)
 class ScaleShape:
-    """Totals of a scale dataroot with ``scenes`` scenes: the trainval counts scaled by ``scenes / 850``
-    (at least 4 logs when there are 4 scenes, so that every location has scenes).
+    """Record counts of a scale dataroot with ``scenes`` scenes.
+
+    They are the trainval counts scaled by ``scenes / 850``, with at least 4 logs when there are 4 scenes, so
+    that every location has scenes.
     """
 
     scenes: int
 
     def total(self, table: str) -> int:
+        """The trainval record count of ``table`` scaled by ``scenes / 850``, rounded."""
         return int(round(TRAINVAL_COUNTS[table] * self.scenes / TRAINVAL_COUNTS["scene"]))
 
     @property
     def logs(self) -> int:
+        """The number of logs: the scaled count, but at least ``min(scenes, 4)`` (one per location)."""
         return max(min(self.scenes, 4), self.total("log"))
 
     def expected(self) -> dict[str, int]:
@@ -124,8 +128,13 @@ def spread(total: int, parts: int) -> list[int]:
 
 
 def scene_names(scenes: int) -> list[str]:
-    """The scale scenes' names: the 850 official v1.0-trainval names; fewer: PON train and val names in the
+    """The names of the scale scenes, sorted.
+
+    850 scenes get the official v1.0-trainval names (train + val). Fewer get PON train and val names in the
     ratio of PON's split (at least one of each), so that the default split finds both stages.
+
+    Raises:
+        ValueError: ``scenes`` is below 2 or above 850.
     """
     from bevlab.data.splits import pon_split
 
@@ -408,8 +417,10 @@ class _SceneWriter:
                 j += 1
 
     def _annotations(self, i: int, b: _BaseScene, samples: list[str], rows) -> None:
-        """A subset of the base tracks holding ``annotations[i]`` boxes (when the base scene has fewer, copies
-        of its tracks moved by multiples of (37, -23) m follow), split into ``instances[i]`` instances.
+        """Fill the ``instance`` and ``sample_annotation`` rows of scale scene ``i`` from base scene ``b``.
+
+        A subset of the base tracks holding ``annotations[i]`` boxes (when the base scene has fewer, copies of
+        its tracks moved by multiples of (37, -23) m follow), split into ``instances[i]`` instances.
         """
         k_count, want_anns, want_inst = len(samples), self.annotations[i], self.instances[i]
         rng = np.random.default_rng([self.seed, i])
@@ -469,8 +480,9 @@ def _identity(shape: ScaleShape, seed: int, version: str, base: SynthParams) -> 
 
 
 def keyframe_tokens(scenes: int, seed: int = 0) -> list[list[str]]:
-    """Per scene (in :func:`scene_names` order): the CAM_FRONT keyframe sample_data tokens a scale
-    dataroot of ``scenes`` scenes holds (computed, without reading the tables).
+    """Per scene (in :func:`scene_names` order), the CAM_FRONT keyframe sample_data tokens.
+
+    They are the tokens that a scale dataroot of ``scenes`` scenes holds, computed without reading its tables.
     """
     tok = _Tokens(seed)
     counts = spread(ScaleShape(scenes).total("sample"), scenes)

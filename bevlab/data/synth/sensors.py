@@ -43,21 +43,25 @@ _EGO_FROM_CAM_LEVEL = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0
 
 
 def rotation_z(angle: float) -> np.ndarray:
+    """``(3, 3)`` right-handed rotation by ``angle`` radians about z (counter-clockwise seen from above)."""
     c, s = np.cos(angle), np.sin(angle)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 def rotation_y(angle: float) -> np.ndarray:
+    """``(3, 3)`` right-handed rotation by ``angle`` radians about y."""
     c, s = np.cos(angle), np.sin(angle)
     return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
 
 
 def rotation_x(angle: float) -> np.ndarray:
+    """``(3, 3)`` right-handed rotation by ``angle`` radians about x."""
     c, s = np.cos(angle), np.sin(angle)
     return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
 
 
 def rigid(rotation: np.ndarray, translation) -> np.ndarray:
+    """The ``(4, 4)`` rigid transform of a ``(3, 3)`` rotation and a ``(3,)`` translation (metres)."""
     out = np.eye(4)
     out[:3, :3] = rotation
     out[:3, 3] = translation

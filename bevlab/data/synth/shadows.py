@@ -19,8 +19,10 @@ _SHIFT = 3  # cv2 fixed-point bits
 
 @dataclass
 class ShadowMap:
-    """Shadowed ground cells of a square window: ``raster[i, j]`` covers
-    ``[x0 + j r, x0 + (j + 1) r) x [y0 + i r, y0 + (i + 1) r)``.
+    """Shadowed ground cells of a square window around the camera.
+
+    Cell ``raster[i, j]`` covers world x in ``[x0 + j r, x0 + (j + 1) r)`` and y in
+    ``[y0 + i r, y0 + (i + 1) r)`` (metres), where ``(x0, y0) = origin`` and ``r = resolution``.
     """
 
     raster: np.ndarray
@@ -40,8 +42,11 @@ class ShadowMap:
 
 
 def shadow_polygons(boxes: Boxes, sun: np.ndarray) -> list[np.ndarray]:
-    """Per box, the ``(k, 2)`` convex ground polygon of its shadow (world metres); ``sun`` points to the
-    sun.
+    """Per box, the ``(k, 2)`` convex ground polygon of its shadow, world metres.
+
+    Args:
+        boxes: the boxes casting shadows.
+        sun: ``(3,)`` world vector towards the sun (any length); a sun lower than 5 degrees is taken at 5.
     """
     elevation = np.arcsin(np.clip(sun[2] / np.linalg.norm(sun), -1.0, 1.0))
     away = -sun[:2] / max(np.linalg.norm(sun[:2]), 1e-9) / np.tan(max(elevation, np.deg2rad(5.0)))
@@ -63,8 +68,15 @@ def build_shadow_map(
     resolution: float = 0.1,
     polygons: list[np.ndarray] | None = None,
 ) -> ShadowMap:
-    """The shadows of ``boxes`` within ``radius`` metres (a square window) of ``centre`` ``(2,)``;
-    ``polygons`` are precomputed ``shadow_polygons(boxes, sun)`` if given.
+    """The shadows of ``boxes`` in a square window of half-side ``radius`` around ``centre``.
+
+    Args:
+        boxes: the boxes casting shadows.
+        sun: ``(3,)`` world vector towards the sun.
+        centre: ``(2,)`` world xy of the window's centre.
+        radius: half the window's side, metres.
+        resolution: cell size, metres.
+        polygons: ``shadow_polygons(boxes, sun)`` computed beforehand, or None to compute them here.
     """
     x0, y0 = float(centre[0] - radius), float(centre[1] - radius)
     n = int(np.ceil(2 * radius / resolution))

@@ -18,11 +18,13 @@ class Route:
     """``(n, 2)`` world metres."""
 
     def __post_init__(self) -> None:
+        """Precompute the arc lengths ``s`` ``(n,)`` (metres) and the unit tangents of ``points``."""
         self.s = pl.arc_length(self.points)
         self._tangents = pl.tangents(self.points)
 
     @property
     def length(self) -> float:
+        """Arc length of the whole route, metres."""
         return float(self.s[-1])
 
     def pose(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -35,8 +37,9 @@ class Route:
 
 
 def _connector(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Cubic Bezier through a junction from the end of lane ``a`` to the start of lane ``b`` (without the
-    end points).
+    """Bezier points ``(m, 2)`` through a junction from the end of lane ``a`` to the start of lane ``b``.
+
+    The end points ``a[-1]`` and ``b[0]`` are left out.
     """
     p0, p3 = a[-1], b[0]
     t0 = (a[-1] - a[-2]) / np.linalg.norm(a[-1] - a[-2])
@@ -54,11 +57,18 @@ def random_route(
     start_s: float | None = None,
     keep_lane: bool = False,
 ) -> tuple[Route, float]:
-    """A random drive of at least ``length`` metres: lane ``piece`` (random if None) from arc length
-    ``start_s``
-    (random if None), then random turns at junctions (never a U-turn).
+    """A random drive of at least ``length`` metres along the lane graph, never making a U-turn.
 
-    Returns the route (starting at the beginning of the first lane piece) and the arc length of the start.
+    Args:
+        location: the town.
+        rng: the stream every random choice is drawn from.
+        length: minimum length of the drive from its start, metres.
+        piece: the first lane piece (None: random, weighted by length).
+        start_s: arc length on the first piece where the drive starts (None: random).
+        keep_lane: at junctions take the lane of the chosen road nearest in index ``k``, not a random one.
+
+    Returns:
+        The route (starting at the beginning of the first lane piece) and the arc length of the start on it.
     """
     if piece is None:
         lengths = np.array([pl.arc_length(lane.centerline)[-1] for lane in location.lanes])

@@ -43,6 +43,8 @@ KERB_WIDTH = 0.25
 
 @dataclass(frozen=True)
 class ScenePlan:
+    """Scene ``index`` before it is built: its name (``scene-5000``, ...), location and split."""
+
     index: int
     name: str
     location: str
@@ -51,11 +53,12 @@ class ScenePlan:
 
 
 def scene_splits(n: int) -> list[str]:
-    """The split of each of ``n`` scenes: about 20 % held out, spread evenly (so over all locations), and the
-    held-out scenes alternate between ``val`` (checkpoint selection) and ``test`` (reported figures).
+    """The split (``train``, ``val`` or ``test``) of each of ``n`` scenes, about 20 % held out.
 
-    At least one val and one test scene from 4 scenes on; 2-3 scenes hold out one val scene only (its data
-    modules then report on val, and say so); 1 scene is ``train``.
+    The held-out scenes are spread evenly (so over all locations) and alternate between ``val`` (checkpoint
+    selection) and ``test`` (reported figures). At least one val and one test scene from 4 scenes on; 2-3
+    scenes hold out one val scene only (its data modules then report on val, and say so); 1 scene is
+    ``train``.
     """
     if n < 2:
         return ["train"] * n
@@ -84,9 +87,11 @@ class Scene:
 
     @property
     def keyframe_steps(self) -> list[int]:
+        """Steps of the nuScenes keyframes: every ``STEPS_PER_KEYFRAME``-th from step 0."""
         return list(range(0, len(self.times), STEPS_PER_KEYFRAME))
 
     def world_from_ego(self, step: int) -> np.ndarray:
+        """4x4 ego pose at ``step`` (ego frame: rear axle on the ground, x forward, y left, z up)."""
         return world_from_ego(self.ego_xy[step], self.ego_yaw[step])
 
     def boxes(self, step: int) -> Boxes:
@@ -146,6 +151,12 @@ class World:
     """The synthetic world of ``(params, seed)``; towns, materials and scenes are built on first use."""
 
     def __init__(self, params: SynthParams, seed: int = 0):
+        """Plan the scenes; nothing is built yet.
+
+        Args:
+            params: resolved parameters (``resolve_params``).
+            seed: the world's seed.
+        """
         self.params = params
         self.seed = int(seed)
         self.scenes = [
@@ -158,9 +169,15 @@ class World:
 
     @cached_property
     def locations_used(self) -> list[str]:
+        """The locations with at least one scene, in ``LOCATIONS`` order."""
         return [loc for loc in LOCATIONS if any(s.location == loc for s in self.scenes)]
 
     def location(self, name: str) -> Location:
+        """The town of location ``name``, built on first use and kept.
+
+        Raises:
+            ValueError: ``name`` is not one of ``LOCATIONS``.
+        """
         if name not in LOCATIONS:
             raise ValueError(f"unknown location {name!r}; locations are {', '.join(LOCATIONS)}")
         if name not in self._locations:
@@ -184,6 +201,7 @@ class World:
         return self.materials(name).terrain(self.params.kerb_height)
 
     def scene(self, index: int) -> Scene:
+        """Scene ``index``: ego drive, traffic and lighting (built anew on every call, not kept)."""
         plan = self.scenes[index]
         loc = self.location(plan.location)
         r = rng(self.seed, "scene", index)
@@ -222,10 +240,12 @@ class World:
         return build_shadow_map(every, scene.lighting.sun, centre, polygons=polys)
 
     def rig(self, fmt: str, index: int) -> Rig:
+        """The sensor rig of scene ``index`` for ``fmt`` (``"nuscenes"`` or ``"av2"``), at its image size."""
         size = self.params.image_size if fmt == "nuscenes" else self.params.av2_image_size
         return make_rig(fmt, size, self.params.lidar_azimuths, rng(self.seed, "rig", fmt, index))
 
     def occluders_near(self, location: str, xy: np.ndarray, radius: float = 160.0) -> Boxes:
+        """The occluders of ``location`` centred within ``radius`` metres (on the ground) of world ``xy``."""
         occ = self.location(location).occluders
         return occ.subset(np.nonzero(np.linalg.norm(occ.center[:, :2] - xy, axis=1) < radius)[0])
 
@@ -282,8 +302,10 @@ class World:
 def _visibility(
     world_from_cam: np.ndarray, rig: Rig, objects: Boxes, every: Boxes, terrain: Terrain | None = None
 ) -> dict[int, float]:
-    """Fraction of 27 points spread through each object whose line of sight from the camera meets that object
-    first and that project into the image.
+    """The visible fraction (0 to 1) of each object in the camera, by track index.
+
+    It is the fraction of 27 points spread through the object that project into the image and whose line of
+    sight from the camera meets that object first.
     """
     if not len(objects):
         return {}
@@ -324,7 +346,11 @@ def _visibility(
 
 
 def build_world(preset: str | SynthParams = "small", seed: int = 0, **overrides) -> World:
-    """The world of a preset (name or ``SynthParams``) and seed; ``overrides`` as for ``resolve_params``
-    (``scenes``, ``samples_per_scene``, ``image_size``).
+    """The world of a preset (its name or a ``SynthParams``) and seed.
+
+    ``overrides`` go to ``resolve_params`` (``scenes``, ``samples_per_scene``, ``image_size``).
+
+    Raises:
+        ValueError: an unknown preset, or an override out of range.
     """
     return World(resolve_params(preset, **overrides), seed)
