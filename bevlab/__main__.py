@@ -1,3 +1,5 @@
+"""``python -m bevlab``: the ``bevlab`` command (:func:`bevlab.cli.main`)."""
+
 import sys
 
 from bevlab.cli import main

@@ -35,6 +35,8 @@ CONFIG_OPTIONS = ("--config", "-c")
 
 @dataclass(frozen=True)
 class ShippedConfig:
+    """A config file shipped by bevlab or a plugin, as ``bevlab configs`` lists it."""
+
     name: str
     """What ``--config`` takes: ``quickstart``, ``bevlab_attention_aggregator:attention``."""
     path: Path
@@ -71,8 +73,9 @@ def config_dir(package: str = PACKAGE) -> Path | None:
 
 
 def _split(name: str) -> tuple[str, str] | None:
-    """``"pkg:rel"`` -> ``("pkg", "rel")``, ``"rel"`` -> ``("bevlab", "rel")``; None for what cannot be a
-    name (an absolute path, ``..``, an empty part, a package that is not a dotted identifier).
+    """``"pkg:rel"`` -> ``("pkg", "rel")``, ``"rel"`` -> ``("bevlab", "rel")``; None for a non-name.
+
+    Not a name: an absolute path, ``..``, an empty part, a package that is not a dotted identifier.
     """
     package, sep, rest = name.partition(":")
     if not sep:
@@ -101,8 +104,10 @@ def find_config(name: str) -> Path | None:
 
 
 def resolve_config(value: str | Path) -> str:
-    """``value`` itself when it is an existing file (or not a string), else the path of the shipped config it
-    names, else ``value`` unchanged (then the caller's own error names it).
+    """The file a config option should read for ``value``.
+
+    That is ``value`` itself when it is an existing file (or not a string), else the path of the shipped
+    config it names, else ``value`` unchanged (then the caller's own error names it).
     """
     text = str(value)
     if Path(text).exists():
@@ -123,8 +128,9 @@ def resolve_config_args(args: Sequence[str]) -> list[str]:
 
 
 def suggestion(value: str) -> str | None:
-    """For a config path that does not exist (``configs/quickstart.yaml`` outside a clone), the name of the
-    shipped config it likely means (``quickstart``), else None.
+    """The name of the shipped config that a config path which does not exist likely means, else None.
+
+    E.g. ``configs/quickstart.yaml`` outside a clone -> ``quickstart``.
     """
     path = PurePosixPath(str(value).replace("\\", "/"))
     for start in range(len(path.parts)):
@@ -135,8 +141,10 @@ def suggestion(value: str) -> str | None:
 
 
 def unresolved_hint(value: str) -> str | None:
-    """Advice for a ``--config`` value that is neither a file nor a shipped config, or None: the shipped name
-    a missing path likely means, or why ``PACKAGE:NAME`` did not resolve (for the CLI's one-line error).
+    """Advice for a ``--config`` value that is neither a file nor a shipped config, or None.
+
+    The advice is the shipped name a missing path likely means, or why ``PACKAGE:NAME`` did not resolve (for
+    the CLI's one-line error).
     """
     name = suggestion(value)
     if name is not None:

@@ -28,6 +28,7 @@ class BEVLabError(ValueError):
     def __init__(
         self, what: str, *, path: str | Path | None = None, field: str | None = None, hint: str | None = None
     ) -> None:
+        """Keep the parts; the exception's text is built from those given."""
         self.what, self.path, self.field, self.hint = what, None if path is None else str(path), field, hint
         super().__init__(self._text())
 
@@ -37,15 +38,19 @@ class BEVLabError(ValueError):
         return f"{text}; {self.hint}" if self.hint else text
 
     def __str__(self) -> str:
+        """``"<path>: <field>: <what>; <hint>"`` with the parts that are given."""
         return self._text()
 
     def __reduce__(self):  # picklable across worker processes despite keyword-only arguments
+        """Unpickle by calling the class with the same parts (keyword-only arguments included)."""
         return _rebuild, (type(self), self.what, self.path, self.field, self.hint)
 
 
 def user_message(err: BEVLabError) -> str:
-    """The one-line text of ``err``; for an error re-raised by a DataLoader worker (whose text is the worker's
-    traceback), the original error's line.
+    """The one-line text of ``err``.
+
+    For an error re-raised by a DataLoader worker (whose text is the worker's traceback), the original
+    error's line.
     """
     text = str(err)
     if "Original Traceback" in text:
@@ -59,8 +64,9 @@ def _rebuild(cls, what, path, field, hint):
 
 
 class ConfigError(BEVLabError):
-    """A bad option value (found when the configuration is parsed or its classes are built, before any data
-    is read); ``field`` is the option's name.
+    """A bad option value; ``field`` is the option's name.
+
+    Found when the configuration is parsed or its classes are built, before any data is read.
     """
 
 
@@ -69,21 +75,24 @@ class DataError(BEVLabError):
 
 
 class BadSampleError(DataError):
-    """One training or evaluation sample cannot be loaded (a data module's ``on_bad_sample`` policy decides
-    whether that stops the run or skips the sample).
+    """One training or evaluation sample cannot be loaded.
+
+    A data module's ``on_bad_sample`` policy decides whether that stops the run or skips the sample.
     """
 
 
 class WriteError(BEVLabError, OSError):
-    """A file could not be written (disk full, no permission); nothing partial is left behind. Also an
-    ``OSError``, like the error it replaces.
+    """A file could not be written (disk full, no permission); nothing partial is left behind.
+
+    Also an ``OSError``, like the error it replaces.
     """
 
 
 class ComponentError(BEVLabError):
-    """A component (often a plugin's class) that does not fit its extension point: its constructor does not
-    take the arguments the network passes, or its first output breaks the contract (``bevlab.models.base``);
-    ``field`` is the option that chose it.
+    """A component (often a plugin's class) that does not fit its extension point.
+
+    Its constructor does not take the arguments the network passes, or its first output breaks the contract
+    (``bevlab.models.base``); ``field`` is the option that chose it.
     """
 
 
@@ -122,11 +131,20 @@ def write_error(
 
 
 def writable_folder(path: str | Path, option: str = "--out") -> Path:
-    """Create the output folder ``path`` (and its parents) if needed and check that a file can be written in
-    it; raise :class:`WriteError` naming the folder and ``option`` otherwise (a read-only file system, a
-    parent that is a regular file, ``/proc``, no permission). Returns ``path``.
+    """Create the output folder ``path`` (and its parents) if needed and check that it is writable.
 
     Commands call it before any work, so that a bad ``--out`` costs one line, not a traceback after hours.
+
+    Args:
+        path: the output folder.
+        option: the command-line option that chose it, for the error.
+
+    Returns:
+        ``path``, as a :class:`~pathlib.Path`.
+
+    Raises:
+        WriteError: no file can be written there (a read-only file system, a parent that is a regular file,
+            ``/proc``, no permission); it names the folder and ``option``.
     """
     import os
     import tempfile
@@ -152,8 +170,9 @@ def writable_folder(path: str | Path, option: str = "--out") -> Path:
 
 
 def os_error(err: OSError) -> BEVLabError:
-    """The :class:`BEVLabError` of an ``OSError`` about a file (``err.filename``) that reached the ``bevlab``
-    command: a :class:`WriteError` for errors of writing (permission, read-only, disk full), else a
+    """The :class:`BEVLabError` of an ``OSError`` about a file (``err.filename``) that reached the CLI.
+
+    A :class:`WriteError` for errors of writing (permission, read-only, disk full), else a
     :class:`DataError`.
     """
     path = err.filename

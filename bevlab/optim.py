@@ -23,14 +23,16 @@ from bevlab.errors import ConfigError
 
 
 class CosineAnnealing(LRScheduler):
-    """Linear warm-up over ``warmup_fraction`` of the steps, then a cosine from the optimizer's learning rate
-    down to ``final_fraction`` of it at the last planned step.
+    """Linear warm-up, then a cosine down to ``final_fraction`` of the peak at the last planned step.
+
+    The warm-up takes ``warmup_fraction`` of the steps; the peak is the optimizer's learning rate.
 
     Args:
         optimizer: the optimizer (its ``lr`` is the peak).
         total_steps: optimizer steps of the run; None: planned by the task from the trainer (:meth:`plan`).
         warmup_fraction: share of the steps with a linear warm-up from 0 (0 = start at the peak).
         final_fraction: the learning rate at the end, as a fraction of the peak.
+        last_epoch: the index of the last step taken, as for torch's schedulers (-1: a new schedule).
     """
 
     steps_per_batch = True
@@ -44,6 +46,11 @@ class CosineAnnealing(LRScheduler):
         final_fraction: float = 0.0,
         last_epoch: int = -1,
     ) -> None:
+        """Check the arguments and set the optimizer's learning rates to the first step's.
+
+        Raises:
+            ConfigError: ``total_steps`` < 1, or a fraction out of its range.
+        """
         if total_steps is not None and total_steps < 1:
             raise ConfigError(f"CosineAnnealing: total_steps must be >= 1, got {total_steps}")
         if not 0.0 <= warmup_fraction < 1.0:
@@ -56,7 +63,11 @@ class CosineAnnealing(LRScheduler):
         super().__init__(optimizer, last_epoch)
 
     def plan(self, total_steps: float) -> None:
-        """Set the run's length in optimizer steps unless ``total_steps`` was given."""
+        """Set the run's length in optimizer steps unless ``total_steps`` was given.
+
+        Raises:
+            ConfigError: the run has no finite planned length (and ``total_steps`` was not given).
+        """
         if self.total_steps is not None:
             return
         if not math.isfinite(total_steps) or total_steps < 1:
@@ -76,6 +87,7 @@ class CosineAnnealing(LRScheduler):
         return self.final_fraction + (1.0 - self.final_fraction) * 0.5 * (1.0 + math.cos(math.pi * progress))
 
     def get_lr(self) -> list[float]:
+        """The learning rate of every parameter group at the current step."""
         return [base * self.factor(self.last_epoch) for base in self.base_lrs]
 
 

@@ -46,6 +46,8 @@ log = logging.getLogger("bevlab.plugins")
 
 @dataclass(frozen=True)
 class LoadedPlugin:
+    """One entry point of the ``bevlab.plugins`` group and whether its module imported."""
+
     name: str
     """Entry-point name."""
     module: str
@@ -58,6 +60,8 @@ class LoadedPlugin:
 
 @dataclass(frozen=True)
 class ComponentInfo:
+    """A concrete class that resolves for an extension point, as ``bevlab plugins`` lists it."""
+
     name: str
     """Short class name (what YAML may use when unambiguous)."""
     class_path: str
@@ -72,6 +76,7 @@ _loaded: dict[str, LoadedPlugin] | None = None
 
 
 def plugins_disabled() -> bool:
+    """Whether ``BEVLAB_NO_PLUGINS`` is set to a true value (anything but empty, 0, false, no)."""
     return os.environ.get(DISABLE_ENV, "").strip().lower() not in ("", "0", "false", "no")
 
 
@@ -112,8 +117,9 @@ def load_plugins(reload: bool = False) -> dict[str, LoadedPlugin]:
 
 
 def _failure(err: BaseException) -> str:
-    """``"ExceptionType: first line"`` of a plugin's import failure (``sys.exit`` and ``KeyboardInterrupt``
-    at import included: a plugin must not end bevlab).
+    """``"ExceptionType: first line"`` of a plugin's import failure.
+
+    ``sys.exit`` and ``KeyboardInterrupt`` at import are included: a plugin must not end bevlab.
     """
     if isinstance(err, SystemExit):
         return f"SystemExit: the plugin called sys.exit({err.code!r}) while being imported"

@@ -1,5 +1,7 @@
-"""Lightning callbacks that present what the task computes: the IoU table, validation pictures, skipped
-samples and a notice when training stopped before its planned steps.
+"""Lightning callbacks that present what the task computes.
+
+The IoU table, validation pictures, skipped samples and a notice when training stopped before its planned
+steps.
 
 :class:`~bevlab.tasks.BEVSegmentationTask` only trains and computes (losses, the torchmetrics IoU and
 ``evaluation_results``); these callbacks report. The shipped configs list them under ``trainer.callbacks``;

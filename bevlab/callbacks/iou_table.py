@@ -9,8 +9,10 @@ from lightning.pytorch.callbacks import Callback
 
 
 class IoUTable(Callback):
-    """Print the per-class IoU table (visible and FOV settings, GT cells, means, notes) of every validation
-    and test epoch, on rank 0, not for the sanity check.
+    """Print the per-class IoU table of every validation and test epoch.
+
+    The table holds the visible and FOV settings, GT cells, means and notes; it is printed on rank 0, not for
+    the sanity check.
 
     It presents what the module computed: ``pl_module.evaluation_results[stage]`` in the layout of
     :func:`bevlab.metrics.iou_results` (:class:`~bevlab.tasks.BEVSegmentationTask` fills it at the end of
@@ -21,6 +23,7 @@ class IoUTable(Callback):
     """
 
     def __init__(self, title: str = "BEV IoU [%]") -> None:
+        """Keep the title; no table seen yet."""
         self.title = title
         self._before: dict[str, Any] = {}
 
@@ -39,15 +42,19 @@ class IoUTable(Callback):
             Console().print(results_table(results, title=self.title))
 
     def on_validation_start(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        """Remember the validation results already there, to print only new ones."""
         self._remember(pl_module, "val")
 
     def on_validation_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        """Print this validation epoch's table, if it computed one."""
         self._print(trainer, pl_module, "val")
 
     def on_test_start(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        """Remember the test results already there, to print only new ones."""
         self._remember(pl_module, "test")
 
     def on_test_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        """Print this test epoch's table, if it computed one."""
         self._print(trainer, pl_module, "test")
 
 

@@ -1,5 +1,7 @@
-"""``ValidationPictures``: drawings of the first validation samples of every epoch, to the loggers that take
-images (TensorBoard, Weights & Biases, MLflow), else as PNG files in the run's folder.
+"""``ValidationPictures``: drawings of the first validation samples of every epoch.
+
+They go to the loggers that take images (TensorBoard, Weights & Biases, MLflow), else as PNG files to the
+run's folder.
 """
 
 from __future__ import annotations
@@ -47,8 +49,10 @@ def log_images(logger: Logger, tag: str, images: Sequence[np.ndarray], epoch: in
 
 
 class ValidationPictures(Callback):
-    """Draw the first ``count`` validation samples of every epoch: ground truth and prediction in class
-    colours and one TP/FN/FP tile per class (:func:`bevlab.viz.prediction_panel`; far is up).
+    """Draw the first ``count`` validation samples of every epoch.
+
+    Each drawing holds ground truth and prediction in class colours and one TP/FN/FP tile per class
+    (:func:`bevlab.viz.prediction_panel`; far is up).
 
     The pictures go to every attached logger that takes images (:func:`log_images`); when none does (no
     logger, CSV), to ``<run folder>/val_images/epoch<eee>_<i>.png``
@@ -64,6 +68,11 @@ class ValidationPictures(Callback):
     """
 
     def __init__(self, count: int = 4) -> None:
+        """Check ``count``; no panels drawn yet.
+
+        Raises:
+            ValueError: ``count`` is not an integer >= 0.
+        """
         if not isinstance(count, int) or count < 0:
             raise ValueError(f"ValidationPictures: count must be an integer >= 0, got {count!r}")
         self.count = count
@@ -79,6 +88,7 @@ class ValidationPictures(Callback):
         )
 
     def on_validation_epoch_start(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        """Start the epoch with no panels."""
         self._panels = []
 
     def on_validation_batch_end(
@@ -90,6 +100,7 @@ class ValidationPictures(Callback):
         batch_idx: int,
         dataloader_idx: int = 0,
     ) -> None:
+        """Draw panels of this batch's samples until ``count`` are drawn (rank 0, when drawing at all)."""
         if not self._drawing(trainer) or not isinstance(outputs, Mapping) or "logits" not in outputs:
             return
         from bevlab.viz import prediction_panel
@@ -109,6 +120,7 @@ class ValidationPictures(Callback):
             )
 
     def on_validation_epoch_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        """Send or write the epoch's panels (:meth:`write`)."""
         panels, self._panels = self._panels, []
         if panels:
             self.write(trainer, panels, trainer.current_epoch)

@@ -1,5 +1,6 @@
-"""``StoppedEarlyNotice``: say when training stopped before the steps it planned (a ``max_time`` guard,
-early stopping, any callback that set ``trainer.should_stop``), and how to continue it.
+"""``StoppedEarlyNotice``: say when training stopped before the steps it planned, and how to continue it.
+
+Stoppers: a ``max_time`` guard, early stopping, any callback that set ``trainer.should_stop``.
 """
 
 from __future__ import annotations
@@ -14,11 +15,12 @@ from lightning.pytorch.callbacks import Callback, EarlyStopping, Timer
 
 
 class StoppedEarlyNotice(Callback):
-    """After ``fit``, when fewer optimizer steps ran than the trainer planned
-    (``trainer.estimated_stepping_batches``: ``max_epochs`` x batches, or ``max_steps``), print below the last
-    IoU table: what stopped it, ``N of M planned steps``, that the model is under-trained (the table is not
-    what the configuration trains to), and how to continue from the last checkpoint. Rank 0 only; nothing
-    under ``fast_dev_run``.
+    """After ``fit``, say when fewer optimizer steps ran than the trainer planned.
+
+    Planned: ``trainer.estimated_stepping_batches`` (``max_epochs`` x batches, or ``max_steps``). The notice,
+    printed below the last IoU table, says what stopped training, ``N of M planned steps``, that the model is
+    under-trained (the table is not what the configuration trains to), and how to continue from the last
+    checkpoint. Rank 0 only; nothing under ``fast_dev_run``.
 
     Attributes:
         command: the ``bevlab`` arguments of this run (``["fit", "--config", ...]``), set by the ``bevlab``
@@ -26,13 +28,16 @@ class StoppedEarlyNotice(Callback):
     """
 
     def __init__(self) -> None:
+        """Start with no command and no planned step count."""
         self.command: list[str] | None = None
         self._planned: float | None = None
 
     def on_train_start(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        """Record the number of optimizer steps the trainer plans."""
         self._planned = float(trainer.estimated_stepping_batches)
 
     def on_fit_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        """Print the notice (rank 0, not under ``fast_dev_run``) when training stopped early."""
         if not trainer.is_global_zero or trainer.fast_dev_run:
             return
         if self._planned is None:  # stopped before training started (e.g. max_time at the fit's start)
@@ -87,8 +92,18 @@ class StoppedEarlyNotice(Callback):
 
 
 def continue_command(args: Sequence[str], checkpoint: str, lift_max_time: bool = False) -> str:
-    """``bevlab <args>`` that continues a run from ``checkpoint`` (any ``--ckpt_path`` of ``args`` replaced;
-    with ``lift_max_time``, the time guard removed: the timer's elapsed time is in the checkpoint).
+    """The ``bevlab <args>`` command line that continues a run from ``checkpoint``.
+
+    Any ``--ckpt_path`` of ``args`` is replaced.
+
+    Args:
+        args: the run's ``bevlab`` arguments (``["fit", "--config", ...]``).
+        checkpoint: the checkpoint to continue from.
+        lift_max_time: remove the ``--trainer.max_time`` guard (the timer's elapsed time is in the
+            checkpoint, so the same guard would stop the continued run at once).
+
+    Returns:
+        The shell-quoted command line.
     """
     kept: list[str] = []
     skip = False

@@ -1,5 +1,6 @@
-"""Evaluation without training: oracle predictions and the ceilings they reach (``bevlab ceiling``,
-docs/ceiling.md).
+"""Evaluation without training: oracle predictions and the ceilings they reach.
+
+The ``bevlab ceiling`` command; docs/ceiling.md.
 """
 
 from bevlab.evaluation.ceiling import (

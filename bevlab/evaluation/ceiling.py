@@ -1,5 +1,7 @@
-"""Oracle ceilings: the IoU of every oracle (:mod:`bevlab.evaluation.oracle`) over an evaluation split, per
-class, depth band and setting, with the one IoU protocol (:class:`~bevlab.metrics.BEVIoU`).
+"""Oracle ceilings: the IoU of every oracle over an evaluation split, per class, depth band and setting.
+
+The oracles are those of :mod:`bevlab.evaluation.oracle`; the IoU protocol is the one of every evaluation
+(:class:`~bevlab.metrics.BEVIoU`).
 
 Results layout (``bevlab ceiling --results FILE.json``)::
 
@@ -43,8 +45,11 @@ class CeilingMetrics:
     """One :class:`BEVIoU` per oracle, band (``all`` and ``bands``) and setting (visible, FOV).
 
     Args:
-        class_names: the channel order of labels and logits; thresholds: the model's (``class_thresholds``).
-        kinds: the oracles scored; bands: the depth bands besides ``all``; grid: the target grid.
+        class_names: the channel order of labels and logits.
+        thresholds: the model's (``class_thresholds``).
+        kinds: the oracles scored.
+        bands: the depth bands besides ``all``.
+        grid: the target grid.
     """
 
     def __init__(
@@ -55,6 +60,7 @@ class CeilingMetrics:
         bands: Sequence[DepthBand],
         grid: BEVGrid,
     ) -> None:
+        """Build the band masks on ``grid`` and one metric pair per oracle and band."""
         self.class_names, self.kinds, self.bands = tuple(class_names), tuple(kinds), tuple(bands)
         self.masks: dict[str, torch.Tensor | None] = {ALL: None, **{b.name: b.mask(grid) for b in bands}}
         self.metrics = {
@@ -64,6 +70,7 @@ class CeilingMetrics:
         }
 
     def to(self, device: torch.device | str) -> CeilingMetrics:
+        """Move every metric and band mask to ``device``; returns self."""
         for pair in self.metrics.values():
             for m in pair:
                 m.to(device)
@@ -129,8 +136,22 @@ def compute_ceilings(
     split: str = "val",
     device: torch.device | str = "cpu",
 ) -> dict[str, Any]:
-    """Score every oracle of ``kinds`` (default: all) over ``batches`` (e.g. a DataLoader, wrapped in a
-    progress bar or cut to a number of batches by the caller); returns the results dictionary.
+    """Score every oracle of ``kinds`` over ``batches``; returns the results dictionary (module docstring).
+
+    Args:
+        oracle: the oracle network (its grids, strides and temporal aggregator).
+        batches: the evaluation batches, e.g. a DataLoader, wrapped in a progress bar or cut to a number of
+            batches by the caller.
+        class_names: the channel order of labels and logits.
+        thresholds: the model's (``class_thresholds``).
+        bands: the depth bands besides ``all``.
+        kinds: the oracles scored (:data:`~bevlab.evaluation.ORACLES`); None: all.
+        stage: ``val`` or ``test``.
+        split: the split's name, for the results.
+        device: where the oracles and metrics run.
+
+    Raises:
+        ConfigError: ``batches`` yielded no batch.
     """
     kinds = tuple(ORACLES) if kinds is None else tuple(kinds)
     metrics = CeilingMetrics(class_names, thresholds, kinds, bands, oracle.grid).to(device)

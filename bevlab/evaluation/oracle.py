@@ -1,5 +1,6 @@
-"""Oracle predictions: perfect estimates at the resolution of one part of :class:`~bevlab.models.BEVNet`,
-passed through the network's own warps, aggregation and upsampling (``bevlab ceiling``, docs/ceiling.md).
+"""Oracle predictions: perfect estimates at the resolution of one part of :class:`~bevlab.models.BEVNet`.
+
+They pass through the network's own warps, aggregation and upsampling (``bevlab ceiling``, docs/ceiling.md).
 
 "Perfect at a resolution": the ground-truth labels area-averaged into the cells of that resolution give a
 probability per cell and class (the best any calibrated estimate at that resolution can hold), its logit
@@ -64,8 +65,9 @@ class _NoBackbone(Backbone):
 
 
 class _PassThroughBranch(ImageBranch):
-    """Image "decoders" that return the oracle's image logits given as the features: channels ``[static
-    (+ occlusion), objects]`` (the layout :meth:`OracleNet.image_logits` builds).
+    """Image "decoders" that return the oracle's image logits, given as the features.
+
+    The channels are ``[static (+ occlusion), objects]``, the layout :meth:`OracleNet.image_logits` builds.
     """
 
     def __init__(self, in_channels: int, skip_channels: int, num_static: int, num_objects: int) -> None:
@@ -120,15 +122,22 @@ class OracleNet(nn.Module):
     (no image outputs), so that :class:`~bevlab.tasks.BEVSegmentationTask` scores it like a network
     (:class:`~bevlab.evaluation.OracleTask`); :meth:`predict` returns several oracles of one batch at once.
 
+    The class layout (static, objects, occlusion last) is the channel order of ``labels`` and
+    ``image_labels``.
+
     Args:
-        grid: the target BEV grid; num_static, num_objects, predict_occlusion: the class layout (static,
-            objects, occlusion last: the channels of ``labels`` and ``image_labels``).
+        grid: the target BEV grid.
+        num_static: static classes.
+        num_objects: object classes.
+        predict_occlusion: whether an occlusion channel comes last.
         margins: extended-grid margins in metres (as the model's).
         temporal: the aggregator of the ``*_temp`` oracles (the model's; ``MaskedMax`` when it has none or
             aggregates the reference only).
         kind: the oracle ``forward`` returns (a key of :data:`ORACLES`).
-        image_stride, bev_stride: the resolutions of the ``img`` and ``bev4`` oracles (tests vary them; the
-            network's are 4 and 4). pose_noise_std / pose_noise_seed: as the model's, at evaluation.
+        image_stride: the resolution of the ``img`` oracles (tests vary it; the network's is 4).
+        bev_stride: the resolution of the ``bev4`` oracle (tests vary it; the network's is 4).
+        pose_noise_std: the evaluation pose noise, as the model's.
+        pose_noise_seed: the seed of the evaluation pose noise, as the model's.
     """
 
     def __init__(
@@ -145,6 +154,11 @@ class OracleNet(nn.Module):
         pose_noise_std: float = 0.0,
         pose_noise_seed: int | None = 0,
     ) -> None:
+        """Build the reference and clip networks of the oracles on the model's geometry.
+
+        Raises:
+            ValueError: ``kind`` is not a key of :data:`ORACLES`.
+        """
         super().__init__()
         if kind not in ORACLES:
             raise ValueError(f"OracleNet: kind must be one of {list(ORACLES)}, got {kind!r}")
@@ -175,8 +189,17 @@ class OracleNet(nn.Module):
 
     @classmethod
     def from_net(cls, net: BEVNet, kind: str = "bev4", **kwargs) -> OracleNet:
-        """The oracle of ``net``'s geometry: its grid, extended grid, class layout, temporal aggregator and
-        evaluation pose noise (``kwargs``: the strides).
+        """The oracle of ``net``'s geometry.
+
+        It takes ``net``'s grid, extended grid, class layout, temporal aggregator and evaluation pose noise.
+
+        Args:
+            net: the model's network.
+            kind: the oracle ``forward`` returns (a key of :data:`ORACLES`).
+            **kwargs: further arguments of :class:`OracleNet` (the strides).
+
+        Raises:
+            ValueError: the oracle's extended grid differs from ``net``'s.
         """
         grid, ext = net.grid, net.extended_grid
         margins = (grid.x_min - ext.x_min, grid.z_min - ext.z_min, ext.z_max - grid.z_max)
@@ -205,8 +228,10 @@ class OracleNet(nn.Module):
         return [*range(ns), *([k - 1] if occ else []), *range(ns, ns + no)]
 
     def image_logits(self, batch: Mapping[str, torch.Tensor], stride: int) -> torch.Tensor:
-        """``b t (s + o) h/stride w/stride`` perfect image logits of every frame (static, occlusion, objects)
-        at ``stride`` of the padded image, from the batch's ``image_labels`` (``b t K ih iw``).
+        """Perfect image logits of every frame at ``stride`` of the padded image, from ``image_labels``.
+
+        The batch's ``image_labels`` ``b t K ih iw`` give ``b t (s + o) h/stride w/stride`` logits, channels
+        static, occlusion, objects.
         """
         labels = batch["image_labels"][:, :, self._image_channels()]  # b t (s + o) ih iw
         b, t = labels.shape[:2]
@@ -216,8 +241,12 @@ class OracleNet(nn.Module):
 
     # oracles
     def predict(self, batch: Mapping[str, torch.Tensor], kinds: tuple[str, ...] | None = None) -> dict:
-        """``{kind: b K gh gw logits}`` of ``kinds`` (default: every oracle) for one batch (one draw of the
-        evaluation pose noise, shared by all).
+        """``{kind: b K gh gw logits}`` of the oracles ``kinds`` (default: every oracle) for one batch.
+
+        One draw of the evaluation pose noise is shared by all of them.
+
+        Raises:
+            ValueError: a kind is not a key of :data:`ORACLES`.
         """
         kinds = tuple(ORACLES) if kinds is None else tuple(kinds)
         unknown = [k for k in kinds if k not in ORACLES]
@@ -245,6 +274,7 @@ class OracleNet(nn.Module):
         return {k: out[k] for k in kinds}
 
     def forward(self, batch: Mapping[str, torch.Tensor]) -> BEVNetOutput:
+        """Oracle ``kind``'s logits as the network's output: ``bev`` ``b K gh gw``, no image outputs."""
         bev = self.predict(batch, (self.kind,))[self.kind]
         b, t = batch["images"].shape[:2]
         frames = torch.arange(t, device=bev.device).expand(b, t)
@@ -279,8 +309,9 @@ class OracleNet(nn.Module):
         ref_index: torch.Tensor,
         reference_only: bool,
     ) -> torch.Tensor:
-        """Image heatmaps at stride 8 on ``grid8`` (``BEVNet.warp``: static heatmaps of the frames, object
-        heatmaps of the reference), aggregated, as logits upsampled to the target grid.
+        """Image heatmaps at stride 8 on ``grid8``, aggregated, as logits upsampled to the target grid.
+
+        As ``BEVNet.warp`` samples them: static heatmaps of the frames, object heatmaps of the reference.
         """
         if reference_only:
             maps8, h, ref_index = self._reference_frames(maps8, h, ref_index)
@@ -303,8 +334,10 @@ class OracleNet(nn.Module):
         return resample_bev(logits8, self.grid8, self.grid)  # b K gh gw
 
     def bev_logits(self, labels: torch.Tensor) -> torch.Tensor:
-        """``bev4``: the labels area-averaged on the extended grid at ``bev_stride``, as logits upsampled to
-        the target grid (``resample_bev``, as ``ResidualBEVDecoder`` does with its head's logits).
+        """``bev4``: the labels area-averaged on the extended grid at ``bev_stride``, as target-grid logits.
+
+        ``labels`` ``b K gh gw`` -> ``b K gh gw`` logits, upsampled with ``resample_bev`` as
+        ``ResidualBEVDecoder`` does with its head's logits.
         """
         fraction = bev_fraction(labels, self.grid, self.extended_grid, self.bev_stride)
         return resample_bev(probability_logits(fraction), self.bev_grid, self.grid)  # b K gh gw

@@ -1,7 +1,8 @@
-"""``OracleTask``: a :class:`~bevlab.tasks.BEVSegmentationTask` whose predictions are an oracle's, so that
-``bevlab validate`` / ``test`` score the very predictions ``bevlab ceiling`` scores::
+r"""``OracleTask``: a :class:`~bevlab.tasks.BEVSegmentationTask` whose predictions are an oracle's.
 
-    bevlab validate --config configs/quickstart.yaml --model.class_path bevlab.evaluation.OracleTask \\
+So ``bevlab validate`` / ``test`` score the very predictions ``bevlab ceiling`` scores::
+
+    bevlab validate --config configs/quickstart.yaml --model.class_path bevlab.evaluation.OracleTask \
         --model.init_args.oracle img_temp --data.init_args.image_label_stride 1 --results img_temp.json
 
 (``bevlab ceiling`` reads the image-level labels at stride 1; give validate the same.) Nothing is trained: the
@@ -27,6 +28,7 @@ class OracleTask(BEVSegmentationTask):
     """
 
     def __init__(self, oracle: OracleName = "bev4", **kwargs) -> None:
+        """Build the task as configured, then replace its network by the oracle built from it."""
         super().__init__(**kwargs)
         self.oracle = oracle
         self.net = OracleNet.from_net(self.net, oracle)

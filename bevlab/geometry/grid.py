@@ -48,6 +48,12 @@ class BEVGrid:
     resolution: float = 0.25
 
     def __post_init__(self) -> None:
+        """Check the extents and resolution.
+
+        Raises:
+            ConfigError: a value is not finite, the resolution is not > 0, an extent is empty or not a
+                multiple of the resolution.
+        """
         for name in ("x_min", "x_max", "z_min", "z_max", "resolution"):
             value = getattr(self, name)
             if not isinstance(value, (int, float)) or not math.isfinite(value):
@@ -86,7 +92,7 @@ class BEVGrid:
     def x_coords(
         self, dtype: torch.dtype | None = None, device: torch.device | str | None = None
     ) -> torch.Tensor:
-        """x of every column, ``(w,)`` metres (float64 unless ``dtype``)."""
+        """The x coordinate of every column, ``(w,)`` metres (float64 unless ``dtype``)."""
         import torch
 
         dtype = torch.float64 if dtype is None else dtype
@@ -95,7 +101,7 @@ class BEVGrid:
     def z_coords(
         self, dtype: torch.dtype | None = None, device: torch.device | str | None = None
     ) -> torch.Tensor:
-        """z (depth) of every row, ``(h,)`` metres (float64 unless ``dtype``)."""
+        """The z coordinate (depth) of every row, ``(h,)`` metres (float64 unless ``dtype``)."""
         import torch
 
         dtype = torch.float64 if dtype is None else dtype
@@ -190,6 +196,7 @@ class BEVGrid:
         return slice(r0, r0 + inner.height), slice(c0, c0 + inner.width)
 
     def to_dict(self) -> dict[str, float]:
+        """The five fields as floats, for JSON (results, manifests); ``BEVGrid(**d)`` rebuilds the grid."""
         return {
             "x_min": float(self.x_min),
             "x_max": float(self.x_max),

@@ -1,5 +1,6 @@
-"""Exact ground-plane homographies between the reference BEV grid and the images of a clip (docs/protocol.md,
-"Frames and grid").
+"""Exact ground-plane homographies between the reference BEV grid and the images of a clip.
+
+See docs/protocol.md, "Frames and grid".
 
 Every matrix here is float64 and batched over leading dimensions.
 
@@ -29,9 +30,7 @@ MIN_DEPTH = 0.1
 
 
 def ground_from_bev(world_from_cam_ref: torch.Tensor) -> torch.Tensor:
-    """``(..., 4, 3)``: BEV ``(x, z, 1)`` of the reference camera -> homogeneous world ground
-    ``(X, Y, 0, 1)``.
-    """
+    """``(..., 4, 3)``: BEV ``(x, z, 1)`` of the reference camera -> world ground ``(X, Y, 0, 1)``."""
     t = world_from_cam_ref.to(torch.float64)
     out = torch.zeros(*t.shape[:-2], 4, 3, dtype=torch.float64, device=t.device)
     out[..., :2, 0] = t[..., :2, 0]
@@ -75,7 +74,9 @@ def clip_img_from_bev(
     """Homographies of every frame of a clip to the reference BEV.
 
     Args:
-        intrinsics: ``b t 3 3``; world_from_cam: ``b t 4 4``; ref_index: ``b`` (or an int) reference frame.
+        intrinsics: ``b t 3 3`` K of the (possibly resized) images.
+        world_from_cam: ``b t 4 4`` camera poses in the world frame.
+        ref_index: ``b`` (or an int) index of the reference frame, whose camera defines the BEV frame.
 
     Returns:
         ``b t 3 3`` float64.
@@ -143,11 +144,11 @@ def scale_intrinsics(
 def perturb_img_from_bev(
     img_from_bev_: torch.Tensor, grid: BEVGrid, std_m: float, generator: torch.Generator | None = None
 ) -> torch.Tensor:
-    """Simulate pose error the paper's way: Gaussian noise (std in metres) on the four ground points that
-    define each warp, and the homography refitted from them (paper Fig. "pose noise").
+    """Simulate pose error the paper's way: noisy ground points, and the homography refitted from them.
 
-    The four points are the corners of ``grid``; the result maps each true corner to the image location of
-    its noisy counterpart.
+    Gaussian noise (std in metres) moves the four ground points that define each warp (paper Fig. "pose
+    noise"). The four points are the corners of ``grid``; the result maps each true corner to the image
+    location of its noisy counterpart.
     """
     if std_m <= 0:
         return img_from_bev_

@@ -1,5 +1,6 @@
-"""Warping between the image plane and the BEV grid with ``grid_sample`` (docs/protocol.md, "Frames and
-grid").
+"""Warping between the image plane and the BEV grid with ``grid_sample``.
+
+See docs/protocol.md, "Frames and grid".
 
 Sampling grids are computed in float64 from the exact homographies and cast to float32 (or the tensor's
 dtype when wider) only for ``grid_sample``: half-precision inputs (autocast) are sampled in float32, because
@@ -37,7 +38,12 @@ def bev_sampling_grid(
     """Where every BEV cell looks in the image.
 
     Args:
-        img_from_bev: ``n 3 3`` homographies to images of size ``image_hw`` (H, W).
+        img_from_bev: ``n 3 3`` homographies from reference-BEV metres to pixels of images of size
+            ``image_hw``.
+        grid: the BEV grid whose cells are projected (any stride).
+        image_hw: ``(H, W)`` of the full-size image, pixels.
+        min_depth: cells whose ground point is closer than this (metres, along the optical axis) are
+            outside the FOV.
 
     Returns:
         ``coords`` ``n h w 2`` (float64, ``grid_sample`` convention) and ``mask`` ``n h w`` (bool, the FOV:
@@ -67,6 +73,9 @@ def warp_image_to_bev(
         x: ``n c h w`` features or heatmaps at any stride of images of size ``image_hw``.
         img_from_bev: ``n 3 3`` reference-BEV -> image homographies (for the full-size image).
         grid: the BEV grid to sample (any stride).
+        image_hw: ``(H, W)`` of the full-size image, pixels.
+        mode: ``grid_sample``'s interpolation (``bilinear``, ``nearest``).
+        min_depth: cells whose ground point is closer than this (metres) are outside the FOV.
 
     Returns:
         ``n c gh gw`` warped tensor (0 outside the FOV) and ``n 1 gh gw`` bool FOV mask.
@@ -76,10 +85,11 @@ def warp_image_to_bev(
 
 
 def sample_at(x: torch.Tensor, coords: torch.Tensor, mode: str = "bilinear") -> torch.Tensor:
-    """Sample ``x`` (``n c h w``) at a sampling grid of :func:`bev_sampling_grid` or
-    :func:`image_sampling_grid` (``n oh ow 2``); 0 where the grid rejected a cell (its coordinates lie far
-    outside, so not even a bilinear footprint reaches in). Reuse one grid for several maps of the same frames
-    at any resolution.
+    """Sample ``x`` (``n c h w``) at a sampling grid ``coords`` (``n oh ow 2``) of one of the functions above.
+
+    The grids come from :func:`bev_sampling_grid` or :func:`image_sampling_grid`; the result is 0 where the
+    grid rejected a cell (its coordinates lie far outside, so not even a bilinear footprint reaches in).
+    Reuse one grid for several maps of the same frames at any resolution.
     """
     return _grid_sample(x, coords, mode, "zeros")
 
@@ -134,8 +144,13 @@ def warp_bev_to_image(
     """Warp BEV tensors into the image plane (image-level labels, back-projected predictions).
 
     Args:
-        bev: ``n c gh gw`` on ``grid``; img_from_bev: ``n 3 3`` for images of size ``image_hw``.
+        bev: ``n c gh gw`` on ``grid`` (an integer or bool tensor comes back rounded to its dtype).
+        img_from_bev: ``n 3 3`` reference-BEV -> image homographies for images of size ``image_hw``.
+        grid: the BEV grid of ``bev``.
+        image_hw: ``(H, W)`` of the full-size image, pixels.
         out_hw: size of the output map (any stride of the image).
+        mode: ``grid_sample``'s interpolation (``nearest`` keeps labels crisp).
+        min_depth: pixels whose ground point is closer than this (metres) are invalid.
 
     Returns:
         ``n c oh ow`` (0 where the ray misses the grid) and ``n 1 oh ow`` bool validity mask.
@@ -159,7 +174,12 @@ def warp_bev_to_bev(
     """Resample BEV maps between two ground frames (e.g. frame n's BEV -> the reference BEV, post-mean).
 
     Args:
-        bev: ``n c sh sw`` on ``src_grid``; dst_from_src: ``n 3 3`` affine BEV metres (``bev_from_bev``).
+        bev: ``n c sh sw`` on ``src_grid``.
+        dst_from_src: ``n 3 3`` affine from BEV metres of the source frame to those of the destination
+            (``bev_from_bev``).
+        src_grid: the grid of ``bev``.
+        dst_grid: the grid to sample, in the destination frame.
+        mode: ``grid_sample``'s interpolation (``bilinear``, ``nearest``).
 
     Returns:
         ``n c dh dw`` on ``dst_grid`` (0 outside ``src_grid``) and ``n 1 dh dw`` bool coverage mask.
