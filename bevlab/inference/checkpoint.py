@@ -31,6 +31,8 @@ NOT_ARCHITECTURE = frozenset({
 
 @dataclass
 class LoadedCheckpoint:
+    """A ``bevlab fit`` checkpoint as :func:`load_checkpoint` returns it: the task and its data options."""
+
     path: Path
     task: BEVSegmentationTask
     """The task in eval mode (its ``net`` is the :class:`~bevlab.models.BEVNet`)."""
@@ -38,8 +40,10 @@ class LoadedCheckpoint:
     """The data module's init args (empty when the checkpoint has none)."""
 
     def clip_options(self) -> dict[str, Any]:
-        """The evaluation clips of the data module: ``image_size``, ``num_frames``, ``ref_index`` (normalised
-        to ``[0, num_frames)``) and ``gap`` (None where the data module does not say it or gives a range).
+        """The evaluation clips of the data module: ``image_size``, ``num_frames``, ``ref_index`` and ``gap``.
+
+        ``ref_index`` is normalised to ``[0, num_frames)``; ``gap`` is None where the data module does not
+        say it or gives a range.
         """
         hp = self.data_hparams
         n = hp.get("eval_num_frames")
@@ -128,8 +132,10 @@ def _flatten(value: Any, prefix: str) -> dict[str, Any]:
 
 
 def option_differences(saved: Mapping[str, Any], current: Mapping[str, Any], prefix: str) -> list[str]:
-    """``<prefix>.<option> (<saved> in the checkpoint, <current> in the config)`` for every architecture
-    option (not in :data:`NOT_ARCHITECTURE`) whose value differs.
+    """``<prefix>.<option> (<saved> in the checkpoint, <current> in the config)`` per differing option.
+
+    Only architecture options count (those not in :data:`NOT_ARCHITECTURE`); nested options are compared
+    by their dotted leaves.
     """
 
     def plain(hp: Mapping[str, Any]) -> dict[str, Any]:
@@ -146,8 +152,9 @@ def option_differences(saved: Mapping[str, Any], current: Mapping[str, Any], pre
 
 
 def weights_mismatch(state_dict: Mapping[str, Any], model: torch.nn.Module) -> str | None:
-    """A sentence naming the first weights of ``state_dict`` that ``model`` has not, lacks or holds with
-    another shape; ``None`` when every weight fits.
+    """A sentence naming the first weights of ``state_dict`` that do not fit ``model``; None when all fit.
+
+    A weight does not fit when ``model`` has not got it, lacks it or holds it with another shape.
     """
     own = model.state_dict()
     shapes = [k for k in own if k in state_dict and tuple(own[k].shape) != tuple(state_dict[k].shape)]
@@ -167,9 +174,17 @@ def weights_mismatch(state_dict: Mapping[str, Any], model: torch.nn.Module) -> s
 def check_weights_fit(
     checkpoint: Mapping[str, Any], model: torch.nn.Module, path: str | Path, option: str = "--ckpt_path"
 ) -> None:
-    """A :class:`~bevlab.errors.ConfigError` naming the checkpoint, the first weight that does not fit and the
-    architecture options that differ (checkpoint vs config) when ``checkpoint``'s weights do not fit
-    ``model`` (a LightningModule whose ``hparams`` are its options).
+    """Raise a :class:`~bevlab.errors.ConfigError` when ``checkpoint``'s weights do not fit ``model``.
+
+    Args:
+        checkpoint: the loaded checkpoint (its ``state_dict`` and ``hyper_parameters``).
+        model: a LightningModule whose ``hparams`` are its options.
+        path: the checkpoint's file, for the error.
+        option: the command-line option that gave the checkpoint, for the error.
+
+    Raises:
+        ConfigError: a weight does not fit; the error names the checkpoint, the first such weight and the
+            architecture options that differ (checkpoint vs config).
     """
     problem = weights_mismatch(checkpoint["state_dict"], model)
     if problem is None:

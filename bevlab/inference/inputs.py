@@ -59,8 +59,13 @@ def check_rigid(value, name: str) -> None:
 
 
 def check_image(image) -> None:
-    """A non-empty RGB image; a float image must be finite (a numpy array or a CPU tensor: checked on the
-    host only).
+    """Check that ``image`` is a non-empty RGB image and, when float, finite.
+
+    Finiteness is checked for a numpy array or a CPU tensor only (on the host); other types pass on to
+    ``resize_image``, which names the wrong type.
+
+    Raises:
+        DataError: the image is empty or holds NaN or inf values.
     """
     if isinstance(image, np.ndarray):
         h, w = image.shape[:2] if image.ndim >= 2 else (0, 0)

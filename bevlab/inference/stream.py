@@ -58,12 +58,14 @@ class _Frame(NamedTuple):
 
 
 def resize_image(image: np.ndarray | torch.Tensor, size_hw: tuple[int, int]) -> torch.Tensor:
-    """An RGB image as the network takes it: ``3 H W`` float32 in [0, 1] at ``size_hw`` (resized, not
-    cropped).
+    """An RGB image as the network takes it: ``3 H W`` float32 in [0, 1] at ``size_hw``, resized, not cropped.
 
     ``image``: a numpy ``h w 3`` array (uint8, or float in [0, 1]), resized with OpenCV's area interpolation
     as the data modules do; or a tensor ``3 h w`` (uint8 or float in [0, 1]), resized on its device with
     torch's antialiased bilinear interpolation.
+
+    Raises:
+        ValueError: ``image`` is neither an ``h w 3`` array nor a ``3 h w`` tensor.
     """
     h, w = size_hw
     if isinstance(image, np.ndarray):
@@ -119,6 +121,11 @@ class BEVStream:
         channels_last: bool = False,
         compile: bool | str = False,
     ) -> None:
+        """Check the options and put ``net`` in eval mode on ``device``; the ring buffer starts empty.
+
+        Raises:
+            ValueError: ``net`` is the post-mean baseline, or an option is out of its range.
+        """
         if net.post_mean:
             raise ValueError("BEVStream: the post-mean baseline does not stream (use a temporal aggregator)")
         if not isinstance(num_frames, int) or num_frames < 1:
@@ -157,9 +164,17 @@ class BEVStream:
 
     @classmethod
     def from_checkpoint(cls, path: str | Path, **kwargs) -> BEVStream:
-        """A stream of a ``bevlab fit`` checkpoint: the network of its task, and ``image_size``,
-        ``num_frames`` and ``gap`` from its data module's evaluation clips unless given in ``kwargs`` (see
+        """A stream of a ``bevlab fit`` checkpoint's network, with its data module's evaluation clips.
+
+        ``image_size``, ``num_frames`` and ``gap`` come from the checkpoint unless given in ``kwargs`` (see
         :func:`bevlab.inference.load_checkpoint`).
+
+        Args:
+            path: the checkpoint.
+            **kwargs: further arguments of :class:`BEVStream`.
+
+        Raises:
+            ValueError: the checkpoint does not say an option that ``kwargs`` does not give.
         """
         from bevlab.inference.checkpoint import load_checkpoint
 

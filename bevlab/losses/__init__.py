@@ -1,5 +1,6 @@
-"""Losses: the focal loss with per-class weights, the class-weighting schemes and the multi-term BEV
-segmentation objective.
+"""Losses: the focal loss with per-class weights, the class-weighting schemes and the training objective.
+
+The objective is the multi-term BEV segmentation loss (:class:`BEVSegmentationLoss`).
 """
 
 from bevlab.losses.focal import (

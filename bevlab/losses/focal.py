@@ -1,5 +1,6 @@
-"""Sigmoid focal loss with per-class weights of positives and negatives, and the class-weighting schemes that
-derive those weights from class frequencies.
+"""Sigmoid focal loss with per-class weights of positives and negatives, and the class-weighting schemes.
+
+The schemes derive those weights from class frequencies.
 """
 
 from __future__ import annotations
@@ -19,8 +20,10 @@ CLASS_WEIGHTINGS: tuple[str, ...] = ("frequency", "balance", "none")
 
 
 class ClassWeights(NamedTuple):
-    """Per-class focal-loss weights: ``positive[c]`` multiplies the loss of positive elements of class ``c``,
-    ``negative[c]`` that of negative ones (both ``K`` float tensors).
+    """Per-class focal-loss weights of positive and negative elements (both ``K`` float tensors).
+
+    ``positive[c]`` multiplies the loss of positive elements of class ``c``, ``negative[c]`` that of negative
+    ones.
     """
 
     positive: torch.Tensor
@@ -45,9 +48,11 @@ def focal_loss(
     ``negative = 1 - alpha`` this is the alpha-balanced focal loss of Lin et al.
 
     Args:
-        logits: ``n K ...`` logits; targets: the same shape, bool or {0, 1}.
+        logits: ``n K ...`` logits.
+        targets: the same shape, bool or {0, 1}.
         weight: per-element weights broadcastable to ``logits`` (0 = ignored), e.g. ``n 1 h w``.
         class_weights: ``K`` weights of positives and negatives per class, or None.
+        gamma: the focusing exponent (0: weighted binary cross-entropy).
 
     Returns:
         a scalar; 0 (with a gradient path) when every weight is 0.
@@ -97,8 +102,9 @@ def alpha_from_frequencies(
     power: float = 0.5,
     limits: tuple[float, float] = (0.05, 0.95),
 ) -> torch.Tensor:
-    """Per-class focal alpha that balances each class's positives against its negatives (the ``balance``
-    scheme, bevlab 0.1's default).
+    """Per-class focal alpha that balances each class's positives against its negatives.
+
+    This is the ``balance`` scheme, bevlab 0.1's default.
 
     ``alpha / (1 - alpha) = ((1 - f) / f) ** power`` for the positive fraction ``f`` of the class:
     ``power = 1`` balances positives and negatives fully (``alpha = 1 - f``), ``power = 0`` gives 0.5 for
@@ -126,8 +132,9 @@ def positive_weights_from_frequencies(
     power: float = 0.6,
     max_weight: float = 40.0,
 ) -> torch.Tensor:
-    """Per-class weight of the positives that grows as the class gets rarer (the ``frequency`` scheme: the
-    paper's "alpha scaled according to the class frequency").
+    """Per-class weight of the positives that grows as the class gets rarer.
+
+    This is the ``frequency`` scheme: the paper's "alpha scaled according to the class frequency".
 
     ``w_c = min((f_max / f_c) ** power, max_weight)`` with ``f_max`` the largest frequency among the classes,
     so the most frequent class weighs 1 and rarer ones more; negatives weigh 1. The authors' release sets such
@@ -156,7 +163,9 @@ def class_weights_from_frequencies(
     power: float | None = None,
     max_weight: float = 40.0,
 ) -> ClassWeights | None:
-    """The focal-loss weights of a class-weighting ``scheme`` (docs/model.md, "Class weighting"):
+    """The focal-loss weights of a class-weighting ``scheme`` (docs/model.md, "Class weighting").
+
+    Schemes:
 
     - ``frequency``: positives weigh :func:`positive_weights_from_frequencies` (``power`` default 0.6, capped
       at ``max_weight``), negatives 1 — rare classes weigh more than frequent ones (the paper);

@@ -1,5 +1,7 @@
-"""The training objective (docs/model.md, "Losses"): focal loss on the BEV, image static, image object and
-image occlusion outputs, with occluded cells down-weighted.
+"""The training objective (docs/model.md, "Losses").
+
+Focal loss on the BEV, image static, image object and image occlusion outputs, with occluded cells
+down-weighted.
 """
 
 from __future__ import annotations
@@ -33,10 +35,17 @@ class BEVSegmentationLoss(nn.Module):
     image: the pixels whose occlusion label is set, when occlusion is predicted); the occlusion map itself
     weighs 1 on the whole region. Image logits are resampled to the label size (``image_labels``), bilinearly.
 
+    The class layout is static classes, then objects, then occlusion last (``K`` channels).
+
     Args:
-        num_static, num_objects, predict_occlusion: the class layout (static, objects, occlusion last).
+        num_static: static classes.
+        num_objects: object classes.
+        predict_occlusion: whether an occlusion channel comes last.
         class_weights: ``K`` per-class weights of positives and negatives (None: none), see
             :func:`~bevlab.losses.class_weights_from_frequencies`.
+        gamma: the focal loss's focusing exponent.
+        occluded_weight: weight of static and object classes on occluded cells and pixels, in [0, 1].
+        weights: the weight of every term in ``loss`` (:class:`LossWeights` or a mapping of its fields).
         supervise_bev: apply the BEV term. False for the paper's Img rows (no BEV decoder, trained on
             image-level labels only): then no BEV-space loss is computed and none reaches the network.
     """
@@ -52,6 +61,11 @@ class BEVSegmentationLoss(nn.Module):
         weights: LossWeights | Mapping[str, float] = LossWeights(),
         supervise_bev: bool = True,
     ) -> None:
+        """Check the options and keep the class weights as buffers (not saved in the state dict).
+
+        Raises:
+            ValueError: ``occluded_weight`` is outside [0, 1], or ``class_weights`` do not have ``K`` values.
+        """
         super().__init__()
         if not 0.0 <= occluded_weight <= 1.0:
             raise ValueError(f"occluded_weight must be in [0, 1], got {occluded_weight}")
@@ -81,8 +95,13 @@ class BEVSegmentationLoss(nn.Module):
         return None if cw is None else cw.select(sl)
 
     def forward(self, out: BEVNetOutput, batch: Mapping[str, torch.Tensor]) -> dict[str, torch.Tensor]:
-        """Loss terms (unweighted: ``bev``, ``image_static``, ``image_occlusion``, ``image_objects``, each
-        when it applies) and ``loss`` (their weighted sum).
+        """The loss terms, unweighted, and ``loss``, their weighted sum.
+
+        The terms are ``bev``, ``image_static``, ``image_occlusion`` and ``image_objects``, each when it
+        applies.
+
+        Raises:
+            ValueError: the labels or the BEV logits do not have ``K`` channels.
         """
         ns, no, occ = self.num_static, self.num_objects, self.predict_occlusion
         k = self.num_classes

@@ -1,5 +1,6 @@
-"""The IoU protocol of docs/protocol.md, "Metric" (one implementation, used by training, test and the ablation
-tables).
+"""The IoU protocol of docs/protocol.md, "Metric".
+
+One implementation, used by training, test and the ablation tables.
 """
 
 from bevlab.metrics.bands import DEFAULT_BANDS, DepthBand, parse_bands

@@ -26,6 +26,11 @@ class DepthBand:
     z_max: float
 
     def __post_init__(self) -> None:
+        """Store the limits as floats.
+
+        Raises:
+            ConfigError: a limit is not finite, or ``z_max <= z_min``.
+        """
         object.__setattr__(self, "z_min", float(self.z_min))
         object.__setattr__(self, "z_max", float(self.z_max))
         if not (math.isfinite(self.z_min) and math.isfinite(self.z_max)) or self.z_max <= self.z_min:

@@ -46,8 +46,12 @@ MEAN_GROUPS: dict[str, tuple[str, ...]] = {
 def class_thresholds(
     class_names: Sequence[str], thresholds: float | Sequence[float] | Mapping[str, float] = 0.5
 ) -> torch.Tensor:
-    """``K`` probability thresholds from one value, a list in class order or a ``{class: value}`` mapping
-    (classes not named keep 0.5).
+    """``K`` probability thresholds from one value, a list in class order or a ``{class: value}`` mapping.
+
+    Classes a mapping does not name keep 0.5.
+
+    Raises:
+        ConfigError: an unknown class, a list of the wrong length or a threshold outside (0, 1).
     """
     names = tuple(class_names)
     if isinstance(thresholds, Mapping):
@@ -85,6 +89,12 @@ class BEVIoU(Metric):
     With several processes (DDP) ``compute()`` sums the counts of every process (torchmetrics syncs the
     states) and then restores this process's own: read counts for reports with :meth:`totals`, never from the
     state attributes.
+
+    Args:
+        class_names: the channel order of logits and labels.
+        setting: the region counted, ``"visible"`` or ``"fov"`` (module docstring).
+        thresholds: probability thresholds, as :func:`class_thresholds` takes them.
+        **kwargs: the arguments of torchmetrics' ``Metric``.
     """
 
     full_state_update = False
@@ -98,6 +108,12 @@ class BEVIoU(Metric):
         thresholds: float | Sequence[float] | Mapping[str, float] = 0.5,
         **kwargs,
     ) -> None:
+        """Register the count states (zero) and the thresholds as logits.
+
+        Raises:
+            ValueError: ``setting`` is not one of :data:`SETTINGS`.
+            ConfigError: bad ``thresholds`` (:func:`class_thresholds`).
+        """
         super().__init__(**kwargs)
         if setting not in SETTINGS:
             raise ValueError(f"BEVIoU: setting must be one of {SETTINGS}, got {setting!r}")
@@ -124,6 +140,11 @@ class BEVIoU(Metric):
         valid: torch.Tensor,
         region: torch.Tensor | None = None,
     ) -> None:
+        """Add one batch's TP, FP, FN and ground-truth counts (shapes: the class docstring).
+
+        Raises:
+            ValueError: ``logits`` and ``labels`` are not both ``b K h w``, or ``region`` is not on the grid.
+        """
         k = len(self.class_names)
         if logits.ndim != 4 or logits.shape[1] != k or labels.shape != logits.shape:
             raise ValueError(
@@ -155,6 +176,7 @@ class BEVIoU(Metric):
         return torch.where(self.gt > 0, iou, torch.full_like(iou, float("nan")))
 
     def compute(self) -> dict[str, torch.Tensor]:
+        """``{"iou/<class>": ..., "mean": ..., "<group>": ...}`` from the counts (0-dim float64 tensors)."""
         # torchmetrics runs this with the states summed over every process: keep those sums for totals()
         self._totals = {name: getattr(self, name).clone() for name in COUNTS}
         iou = self.per_class()
@@ -166,15 +188,17 @@ class BEVIoU(Metric):
         return out
 
     def totals(self) -> dict[str, torch.Tensor]:
-        """``tp``, ``fp``, ``fn``, ``gt`` (``K`` each) and ``samples`` of the computed metric, summed over
-        every process: the counts that tables and results files report. Calls :meth:`compute` (cached after
-        the first call; with several processes every process must reach the first call).
+        """``tp``, ``fp``, ``fn``, ``gt`` (``K`` each) and ``samples`` of the computed metric, all processes'.
+
+        These summed counts are what tables and results files report. Calls :meth:`compute` (cached after the
+        first call; with several processes every process must reach the first call).
         """
         self.compute()
         assert self._totals is not None
         return self._totals
 
     def reset(self) -> None:
+        """Zero the counts and forget the totals of the last :meth:`compute`."""
         super().reset()
         self._totals = None
 

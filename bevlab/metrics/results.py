@@ -1,5 +1,6 @@
-"""Machine-readable IoU results: what ``bevlab validate/test --results FILE`` writes, and what the ablation
-runner reads.
+"""Machine-readable IoU results: what ``bevlab validate/test --results FILE`` writes.
+
+The ablation runner reads them.
 
 The numbers are the computed :class:`~bevlab.metrics.BEVIoU` metrics of the task (the one IoU protocol), as
 fractions in [0, 1]; ``null`` stands for a class without ground truth (left out of the means). Layout::

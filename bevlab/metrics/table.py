@@ -1,5 +1,7 @@
-"""The per-class IoU table printed after validation and test (rich), from computed metrics or from their
-results (:mod:`bevlab.metrics.results`, the layout the task keeps in ``evaluation_results``).
+"""The per-class IoU table printed after validation and test (rich).
+
+It is made from computed metrics or from their results (:mod:`bevlab.metrics.results`, the layout the task
+keeps in ``evaluation_results``).
 """
 
 from __future__ import annotations
@@ -37,8 +39,10 @@ def iou_table(metrics: Sequence[BEVIoU], split: str, title: str = "BEV IoU [%]")
 
 
 def results_table(results: Mapping[str, Any], title: str = "BEV IoU [%]") -> Table:
-    """The table of :func:`iou_table` from IoU results (:func:`bevlab.metrics.iou_results`, or a results file
-    read with :func:`bevlab.metrics.read_results`): one column per setting, in the results' order.
+    """The table of :func:`iou_table` from IoU results: one column per setting, in the results' order.
+
+    The results come from :func:`bevlab.metrics.iou_results`, or from a results file read with
+    :func:`bevlab.metrics.read_results`.
 
     Args:
         results: IoU results (``classes``, ``split`` and per setting ``iou``, ``means``, ``gt_cells``).
