@@ -19,6 +19,8 @@ from torch import nn
 
 
 class BackboneOutput(NamedTuple):
+    """What a :class:`Backbone` returns: the stride-8 features and the stride-4 skip."""
+
     features: torch.Tensor
     """``n c h/8 w/8``: the stride-8 features (``Backbone.out_channels``)."""
     skip: torch.Tensor
@@ -38,7 +40,8 @@ class Backbone(nn.Module, ABC):
     skip_channels: int
 
     @abstractmethod
-    def forward(self, images: torch.Tensor) -> BackboneOutput: ...
+    def forward(self, images: torch.Tensor) -> BackboneOutput:
+        """``n 3 h w`` RGB in [0, 1] -> features ``n c h/8 w/8`` and skip ``n cs h/4 w/4``."""
 
 
 class ImageBranch(nn.Module, ABC):
@@ -60,8 +63,10 @@ class ImageBranch(nn.Module, ABC):
 
     @abstractmethod
     def decode_objects(self, features: torch.Tensor, skip: torch.Tensor) -> torch.Tensor | None:
-        """Reference frames only: -> ``b num_objects h/4 w/4`` logits of the objects' ground footprints
-        (None when ``num_objects == 0``).
+        """Reference frames only: -> ``b num_objects h/4 w/4`` logits of the objects' ground footprints.
+
+        ``features`` and ``skip`` are those of the reference frames (``b c h/8 w/8``, ``b cs h/4 w/4``);
+        returns None when ``num_objects == 0``.
         """
 
 
@@ -79,7 +84,8 @@ class TemporalAggregator(nn.Module, ABC):
     reference_only: ClassVar[bool] = False
 
     @abstractmethod
-    def forward(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor: ...
+    def forward(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        """``x`` ``b t c gh gw`` and bool ``mask`` ``b t 1 gh gw`` -> ``b c gh gw`` (class docstring)."""
 
 
 class BEVDecoder(nn.Module, ABC):
@@ -92,7 +98,8 @@ class BEVDecoder(nn.Module, ABC):
     """
 
     @abstractmethod
-    def forward(self, x: torch.Tensor, skip: torch.Tensor) -> torch.Tensor: ...
+    def forward(self, x: torch.Tensor, skip: torch.Tensor) -> torch.Tensor:
+        """``x`` ``b c gh/8 gw/8``, ``skip`` ``b cs gh/4 gw/4`` -> ``b k th tw`` logits (class docstring)."""
 
 
 EXTENSION_POINTS: dict[str, type[nn.Module]] = {

@@ -1,6 +1,7 @@
-"""The BEV decoder (paper §III-C, Fig. 3d): residual and vertical residual blocks with CoordConv on the
-extended grid, upsampling with the warped stride-4 skip, crop to the target grid, bilinear upsampling,
-heads.
+"""The BEV decoder (paper §III-C, Fig. 3d).
+
+Residual and vertical residual blocks with CoordConv on the extended grid, upsampling with the warped
+stride-4 skip, crop to the target grid, bilinear upsampling, heads.
 """
 
 from __future__ import annotations
@@ -32,7 +33,11 @@ class ResidualBEVDecoder(BEVDecoder):
     the input of every block (the original code scaled them by 0.001, which made them nearly useless).
 
     Args:
-        in_channels, skip_channels, num_outputs, extended_grid, target_grid: given by the network.
+        in_channels: channels of the aggregated stride-8 map (given by the network).
+        skip_channels: channels of the warped stride-4 skip (given by the network).
+        num_outputs: logits per cell, one per class (given by the network).
+        extended_grid: the full-resolution extended grid the inputs lie on (given by the network).
+        target_grid: the grid of the output logits, inside ``extended_grid`` (given by the network).
         channels: width at stride 8 (the paper: 256).
         blocks: number of 3x3 residual blocks at stride 8 (``blocks - 1`` vertical blocks sit between them).
         up_channels: width at stride 4 (the paper: 128).
@@ -53,6 +58,11 @@ class ResidualBEVDecoder(BEVDecoder):
         coord_conv: bool = True,
         coord_scale: float = 25.0,
     ) -> None:
+        """Build the layers and the coordinate channels of the stride-8 and stride-4 grids.
+
+        Raises:
+            ValueError: ``blocks < 1``, or ``target_grid`` does not lie inside ``extended_grid``, aligned.
+        """
         super().__init__()
         if blocks < 1:
             raise ValueError(f"ResidualBEVDecoder: blocks must be >= 1, got {blocks}")
@@ -87,6 +97,11 @@ class ResidualBEVDecoder(BEVDecoder):
         return coords if self.coord_conv else torch.zeros_like(coords)
 
     def forward(self, x: torch.Tensor, skip: torch.Tensor) -> torch.Tensor:
+        """``x`` ``b c gh/8 gw/8`` and ``skip`` ``b cs gh/4 gw/4`` (extended grid) -> ``b k th tw`` logits.
+
+        Raises:
+            ValueError: the inputs are not on the extended grid at strides 8 and 4.
+        """
         if tuple(x.shape[-2:]) != self.grid8.shape or tuple(skip.shape[-2:]) != self.grid4.shape:
             raise ValueError(
                 f"ResidualBEVDecoder: expected inputs on the extended grid at strides 8 {self.grid8.shape} "

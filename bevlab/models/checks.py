@@ -47,8 +47,10 @@ CHECKERS: dict[str, str] = {
 
 
 def origin(cls: type) -> str:
-    """``package X`` (the distribution that provides ``cls``, as ``bevlab plugins`` shows it) or ``module
-    X`` for a class no installed distribution provides.
+    """Where ``cls`` comes from, for messages: ``package X`` or ``module X``.
+
+    ``package X``: the distribution that provides ``cls``, as ``bevlab plugins`` shows it; ``module X`` for a
+    class no installed distribution provides.
     """
     from bevlab.plugins import components_of, extension_points
 
@@ -63,8 +65,9 @@ def origin(cls: type) -> str:
 
 
 def describe(component: Any, option: str) -> str:
-    """``the aggregator AttentionAggregator (package bevlab-attention-aggregator)``; a factory that is not a
-    class is ``the aggregator factory make_it (module my.module)``.
+    """``the aggregator AttentionAggregator (package bevlab-attention-aggregator)``: a component, for errors.
+
+    A factory that is not a class is ``the aggregator factory make_it (module my.module)``.
     """
     label = LABELS.get(option, option)
     if not isinstance(component, (type, nn.Module)):
@@ -110,8 +113,17 @@ def factory_mismatch(factory: Callable, args: Sequence[Any], base: type) -> str 
 
 
 def build(factory: Callable, args: Sequence[Any], base: type, option: str) -> nn.Module:
-    """``factory(*args)`` as the network builds a component; a constructor that does not take the contract's
-    arguments, or a factory that builds something else than a ``base``, is a :class:`ComponentError`.
+    """``factory(*args)``, as the network builds a component of the extension point ``base``.
+
+    Args:
+        factory: the component's class or factory.
+        args: the contract's arguments (e.g. ``(channels,)`` for an aggregator).
+        base: the extension point (:mod:`bevlab.models.base`).
+        option: the option that chose the component (``aggregator``), for the error.
+
+    Raises:
+        ComponentError: the constructor does not take the contract's arguments, the class is abstract, or
+            the factory builds something else than a ``base``.
     """
     target, _ = _target(factory, base)
     problem = factory_mismatch(factory, args, base)
@@ -153,10 +165,21 @@ def _contract_failure(who: str, rule: str, detail: str = "") -> NoReturn:
 def check_tensor(
     who: str, what: str, out: Any, shape: Sequence[int], dtype: torch.dtype | None, *, finite: bool = True
 ) -> torch.Tensor:
-    """The rules every output of a contract shares: a tensor of ``shape``, of ``dtype`` (None: any floating
-    dtype), finite (unless not ``finite``); else :class:`AssertionError` ``"<who>: <what> must ... (got
-    ...)"``. The network's check of each component's first output and the contract tests of
-    :mod:`bevlab.testing` both use it.
+    """Check the rules every output of a contract shares; returns ``out``.
+
+    The network's check of each component's first output and the contract tests of :mod:`bevlab.testing`
+    both use it.
+
+    Args:
+        who: the component, first in the message.
+        what: the output (``the features``).
+        out: the output.
+        shape: its expected shape.
+        dtype: its expected dtype (None: any floating dtype).
+        finite: require finite values.
+
+    Raises:
+        AssertionError: ``"<who>: <what> must ... (got ...)"``, for the first rule ``out`` breaks.
     """
     if not isinstance(out, torch.Tensor):
         _contract_failure(who, f"{what} must be a tensor", f"got {type(out).__name__}")
@@ -174,9 +197,13 @@ def check_tensor(
 def check_output(
     component: nn.Module, option: str, what: str, out: Any, shape: Sequence[int], like: torch.Tensor
 ) -> None:
-    """``out`` of ``component`` must be a tensor of ``shape`` and of the dtype of its input ``like`` (any
-    floating dtype under autocast); else a :class:`ComponentError` for the option
-    ``model.init_args.<option>``. Values are not checked (a NaN from the data is for the loss guard).
+    """Check that ``out`` of ``component`` is a tensor of ``shape`` and of the dtype of its input ``like``.
+
+    Under autocast any floating dtype passes. Values are not checked (a NaN from the data is for the loss
+    guard).
+
+    Raises:
+        ComponentError: for the option ``model.init_args.<option>``, when ``out`` breaks a rule.
     """
     dtype = None if _autocast() else like.dtype
     try:
@@ -200,8 +227,10 @@ def check_once(
     shape: Sequence[int],
     like: torch.Tensor,
 ) -> None:
-    """:func:`check_output` the first time ``key`` is seen (then recorded in ``checked``), so the network
-    checks each output once. Not while ``torch.compile`` traces (the check would add graph breaks).
+    """:func:`check_output`, the first time ``key`` is seen (then recorded in ``checked``).
+
+    So the network checks each output once. Not while ``torch.compile`` traces (the check would add graph
+    breaks).
     """
     if key in checked or _compiling():
         return
@@ -215,7 +244,11 @@ def _compiling() -> bool:
 
 
 def check_backbone(backbone: nn.Module) -> tuple[int, int]:
-    """``(out_channels, skip_channels)`` of a backbone: it must set them to positive ints in ``__init__``."""
+    """``(out_channels, skip_channels)`` of a backbone: it must set them to positive ints in ``__init__``.
+
+    Raises:
+        ComponentError: they are not positive ints.
+    """
     values = [getattr(backbone, attr, None) for attr in ("out_channels", "skip_channels")]
     if not all(isinstance(v, int) and not isinstance(v, bool) and v > 0 for v in values):
         raise ComponentError(
@@ -228,8 +261,13 @@ def check_backbone(backbone: nn.Module) -> tuple[int, int]:
 
 
 def check_backbone_output(checked: set[str], backbone: nn.Module, out: Any, images: torch.Tensor) -> None:
-    """Once: ``BackboneOutput(features n out_channels h/8 w/8, skip n skip_channels h/4 w/4)`` for ``images``
-    ``n 3 h w`` (a multiple of 8).
+    """Once: check that the backbone returned ``BackboneOutput(features, skip)`` of the contract's shapes.
+
+    For ``images`` ``n 3 h w`` (a multiple of 8): features ``n out_channels h/8 w/8``, skip
+    ``n skip_channels h/4 w/4``.
+
+    Raises:
+        ComponentError: ``out`` breaks the contract.
     """
     if "backbone" in checked or _compiling():
         return
@@ -254,8 +292,13 @@ def check_backbone_output(checked: set[str], backbone: nn.Module, out: Any, imag
 def check_objects_output(
     checked: set[str], branch: nn.Module, objects: Any, num_objects: int, skip: torch.Tensor
 ) -> None:
-    """Once: ``decode_objects`` gives ``b num_objects h/4 w/4`` logits (the size of the reference's ``skip``
-    ``b cs h/4 w/4``), or None exactly when ``num_objects == 0``.
+    """Once: check that ``decode_objects`` gave ``b num_objects h/4 w/4`` logits, or None without objects.
+
+    The size is that of the reference's ``skip`` ``b cs h/4 w/4``; None is right exactly when
+    ``num_objects == 0``.
+
+    Raises:
+        ComponentError: ``objects`` breaks the contract.
     """
     if "objects" in checked or _compiling():
         return

@@ -35,25 +35,36 @@ def bev_coordinates(grid: BEVGrid, scale: float) -> torch.Tensor:
 
 
 class CoordConv2d(nn.Conv2d):
-    """A convolution over ``[x, coords]``: CoordConv (Liu et al. 2018) with the coordinate maps given per
-    call.
+    """A convolution over ``[x, coords]``: CoordConv (Liu et al. 2018), the coordinate maps given per call.
+
+    ``in_channels`` counts the channels of ``x`` only; the layer adds the two coordinate channels.
     """
 
     def __init__(
         self, in_channels: int, out_channels: int, kernel_size: int | tuple[int, int], **kwargs
     ) -> None:
+        """A ``Conv2d`` with two more input channels; ``kwargs`` go to ``nn.Conv2d``."""
         super().__init__(in_channels + 2, out_channels, kernel_size, **kwargs)
 
     def forward(self, x: torch.Tensor, coords: torch.Tensor) -> torch.Tensor:  # x: b c h w, coords: 1 2 h w
+        """Convolve ``x`` ``b c h w`` with the coordinates ``1 2 h w`` appended to every sample."""
         return super().forward(torch.cat([x, coords.expand(x.shape[0], -1, -1, -1)], dim=1))
 
 
 class ResidualBlock(nn.Module):
-    """``relu(x + bn(conv(relu(bn(coordconv(x))))))`` with a ``kernel`` of (3, 3) or (7, 1) ("vertical": along
-    the BEV depth axis, rows). With ``coord=False`` the first convolution ignores the coordinates.
+    """``relu(x + bn(conv(relu(bn(coordconv(x))))))`` with a ``kernel`` of (3, 3) or (7, 1).
+
+    A (7, 1) kernel is "vertical": along the BEV depth axis, rows. With ``coord=False`` the first convolution
+    ignores the coordinates.
+
+    Args:
+        channels: input and output channels.
+        kernel: the kernel of both convolutions (odd sizes: the output keeps the input's size).
+        coord: append the coordinate channels to the first convolution's input.
     """
 
     def __init__(self, channels: int, kernel: tuple[int, int] = (3, 3), coord: bool = True) -> None:
+        """Build the two convolutions and their BatchNorms."""
         super().__init__()
         padding = (kernel[0] // 2, kernel[1] // 2)
         self.coord = coord
@@ -64,6 +75,7 @@ class ResidualBlock(nn.Module):
         self.bn2 = nn.BatchNorm2d(channels)
 
     def forward(self, x: torch.Tensor, coords: torch.Tensor) -> torch.Tensor:  # b c h w
+        """``x`` ``b c h w`` -> ``b c h w``; ``coords`` ``1 2 h w`` (ignored when ``coord`` is False)."""
         y = self.conv1(x, coords) if self.coord else self.conv1(x)
         y = F.relu(self.bn1(y), inplace=True)
         y = self.bn2(self.conv2(y))

@@ -68,6 +68,8 @@ class FrameEncoding(NamedTuple):
 
 
 class BEVNetOutput(NamedTuple):
+    """What :class:`BEVNet` returns: the BEV logits and the image logits the losses supervise."""
+
     bev: torch.Tensor
     """``b K gh gw`` logits on the target grid, channels in ``class_names`` order (static, objects,
     occlusion)."""
@@ -105,14 +107,17 @@ def _pad_to_8(n: int) -> int:
 
 
 class BEVNet(nn.Module):
-    """The network of the paper (docs/protocol.md, "Network"), every part injected (the defaults are the full
-    method).
+    """The network of the paper (docs/protocol.md, "Network"), every part injected.
+
+    The defaults are the full method.
 
     Args:
         backbone: shared image encoder (stride 8 + stride-4 skip).
         grid: the target BEV grid (from the data module).
-        num_static: static classes (without occlusion); num_objects: object classes; predict_occlusion: add
-            the occlusion map. The output channels are ``num_static + num_objects (+ 1)`` in that order.
+        num_static: static classes (without occlusion). The output channels are
+            ``num_static + num_objects (+ 1)``, in that order.
+        num_objects: object classes.
+        predict_occlusion: add the occlusion map (the last channel).
         image_branch: factory ``(in_channels, skip_channels, num_static (+1), num_objects) -> ImageBranch``,
             or None for no image-level branch.
         aggregator: factory ``channels -> TemporalAggregator``; :class:`ReferenceOnly` encodes the reference
@@ -125,8 +130,8 @@ class BEVNet(nn.Module):
             own reference, warp the BEV probabilities to the reference and average them over the frames whose
             FOV holds each cell. Training is unchanged (reference only). Needs ``ReferenceOnly``.
         pose_noise_std: at evaluation, Gaussian noise (metres) on the four ground points defining the warp of
-            every non-reference frame (paper Fig. 4 sweep); 0 disables. ``pose_noise_seed`` makes it
-            repeatable (None: a fresh seed). It does not apply to ``post_mean``.
+            every non-reference frame (paper Fig. 4 sweep); 0 disables. It does not apply to ``post_mean``.
+        pose_noise_seed: seed of the pose noise, so that it is repeatable (None: a fresh seed).
     """
 
     def __init__(
@@ -144,6 +149,13 @@ class BEVNet(nn.Module):
         pose_noise_std: float = 0.0,
         pose_noise_seed: int | None = 0,
     ) -> None:
+        """Build the extended grids and every component through its factory.
+
+        Raises:
+            ValueError: neither an image branch nor a BEV decoder, no output class, or ``post_mean`` without
+                ``ReferenceOnly``.
+            ComponentError: a component does not fit its extension point (:mod:`bevlab.models.checks`).
+        """
         super().__init__()
         if image_branch is None and bev_decoder is None:
             raise ValueError(
@@ -240,9 +252,12 @@ class BEVNet(nn.Module):
         Args:
             encoding: per-frame encodings with leading dims ``b t``.
             img_from_bev: ``b t 3 3`` reference BEV -> image of each frame
-            (``bevlab.geometry.clip_img_from_bev``).
+                (``bevlab.geometry.clip_img_from_bev``).
             image_hw: size ``(H, W)`` of the images the homographies are for.
             ref_index: ``b`` int64, the reference frame among the ``t``.
+
+        Returns:
+            The output; its ``bev`` holds ``b K gh gw`` logits on the target grid.
         """
         b, t = img_from_bev.shape[:2]
         rows = _batch_rows(img_from_bev)
@@ -287,9 +302,11 @@ class BEVNet(nn.Module):
         image_hw: tuple[int, int],
         ref_index: torch.Tensor,
     ) -> WarpedClip:
-        """All the warping of :meth:`decode` (with a BEV decoder): every frame's features and static
-        heatmaps to the extended reference grid at stride 8, skips at stride 4, the reference's object
-        heatmaps at stride 8 (arguments as in :meth:`decode`; ``objects`` ``b o h/4 w/4`` logits or None).
+        """All the warping of :meth:`decode` with a BEV decoder, onto the extended reference grid.
+
+        Every frame's features and static heatmaps go to stride 8, its skips to stride 4, the reference's
+        object heatmaps to stride 8. Arguments as in :meth:`decode`; ``objects`` are ``b o h/4 w/4`` logits or
+        None.
         """
         b, t = img_from_bev.shape[:2]
         rows = _batch_rows(img_from_bev)
@@ -326,9 +343,7 @@ class BEVNet(nn.Module):
         b: int,
         t: int,
     ) -> torch.Tensor:
-        """No BEV decoder: warp the image logits to the target grid, aggregate over frames, add the
-        objects.
-        """
+        """No BEV decoder: image logits warped to the target grid and aggregated, then the objects added."""
         warped, mask = warp_image_to_bev(static, img_from_bev_flat, self.grid, image_hw)  # (b t) s gh gw
         mask = mask.unflatten(0, (b, t))
         agg = self.aggregator_img(warped.unflatten(0, (b, t)), mask)  # b s gh gw
@@ -370,8 +385,10 @@ class BEVNet(nn.Module):
         return torch.where(is_ref[..., None, None], homographies, noisy)
 
     def forward(self, batch: Mapping[str, torch.Tensor]) -> BEVNetOutput:
-        """A clip batch (``bevlab.data.batch``: images, intrinsics, world_from_cam, ref_index) -> BEV
-        logits.
+        """A clip batch -> BEV logits (``bev`` ``b K gh gw`` on the target grid) and image logits.
+
+        The batch is that of ``bevlab.data.batch``: ``images`` ``b t 3 h w``, ``intrinsics``,
+        ``world_from_cam``, ``ref_index``.
         """
         images = batch["images"]  # b t 3 h w
         b, t = images.shape[:2]
@@ -392,9 +409,7 @@ class BEVNet(nn.Module):
         return out._replace(frames=frames)
 
     def _post_mean(self, batch: Mapping[str, torch.Tensor]) -> BEVNetOutput:
-        """Every frame as its own reference, BEV probabilities warped to the reference and averaged where
-        seen.
-        """
+        """``post_mean``: every frame's BEV probabilities warped to the reference, averaged where seen."""
         images = batch["images"]
         b, t = images.shape[:2]
         image_hw = (int(images.shape[-2]), int(images.shape[-1]))

@@ -21,17 +21,25 @@ def _check(x: torch.Tensor, mask: torch.Tensor, who: str) -> torch.Tensor:
 
 
 class ReferenceOnly(TemporalAggregator):
-    """No temporal aggregation (the paper's rows without "Temp"): the network encodes the reference frame
-    only, so no ego poses are needed. ``forward`` receives that single frame and masks it by its FOV.
+    """No temporal aggregation (the paper's rows without "Temp").
+
+    The network encodes the reference frame only, so no ego poses are needed. ``forward`` receives that
+    single frame and masks it by its FOV.
     """
 
     reference_only = True
 
     def __init__(self, channels: int = 0) -> None:
+        """Keep ``channels`` (unused: the aggregator has no parameters)."""
         super().__init__()
         self.channels = channels
 
     def forward(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        """The reference frame's features where it sees the cell, else 0: ``b 1 c gh gw`` -> ``b c gh gw``.
+
+        Raises:
+            ValueError: the shapes do not match, or ``x`` holds more than one frame.
+        """
         mask = _check(x, mask, "ReferenceOnly")
         if x.shape[1] != 1:
             raise ValueError(
@@ -50,10 +58,16 @@ class MaskedMax(TemporalAggregator):
     """
 
     def __init__(self, channels: int = 0) -> None:
+        """Keep ``channels`` (unused: the aggregator has no parameters)."""
         super().__init__()
         self.channels = channels
 
     def forward(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        """``x`` ``b t c gh gw`` and ``mask`` ``b t 1 gh gw`` -> ``b c gh gw`` maxima (0 where no frame sees).
+
+        Raises:
+            ValueError: the shapes do not match.
+        """
         mask = _check(x, mask, "MaskedMax")
         bias = torch.zeros(mask.shape, dtype=x.dtype, device=x.device).masked_fill_(~mask, float("-inf"))
         out = (x + bias).amax(dim=1)  # b c h w: b t 1 h w broadcast over the channels
@@ -64,10 +78,16 @@ class MaskedMean(TemporalAggregator):
     """Per-cell mean over exactly the frames that see the cell (sum over them / their count)."""
 
     def __init__(self, channels: int = 0) -> None:
+        """Keep ``channels`` (unused: the aggregator has no parameters)."""
         super().__init__()
         self.channels = channels
 
     def forward(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        """``x`` ``b t c gh gw`` and ``mask`` ``b t 1 gh gw`` -> ``b c gh gw`` means (0 where no frame sees).
+
+        Raises:
+            ValueError: the shapes do not match.
+        """
         mask = _check(x, mask, "MaskedMean")
         total = torch.where(mask, x, torch.zeros((), dtype=x.dtype, device=x.device)).sum(dim=1)  # b c h w
         count = mask.sum(dim=1).clamp_min(1).to(x.dtype)  # b 1 h w

@@ -1,5 +1,6 @@
-"""Backbones: shared image encoders at output stride 8 with a stride-4 skip
-(:class:`~bevlab.models.Backbone`).
+"""Backbones: shared image encoders at output stride 8 with a stride-4 skip.
+
+They implement the extension point :class:`~bevlab.models.Backbone`.
 """
 
 from bevlab.models.backbones.deeplab import DeepLabV3PlusResNet50

@@ -21,9 +21,10 @@ from bevlab.models.layers import conv_bn_relu
 
 @functools.cache
 def _aspp_class() -> type:
-    """``_ASPP``: torchvision's ASPP (same parameter names, so its weights load) that also trains on a single
-    image: the image-pooling branch's BatchNorm sees one value per channel then, so it uses its running
-    statistics. Made on first use (it subclasses a torchvision class).
+    """``_ASPP``: torchvision's ASPP (same parameter names, so its weights load), trainable on one image.
+
+    On a single image the image-pooling branch's BatchNorm sees one value per channel, so it uses its running
+    statistics then. Made on first use (it subclasses a torchvision class).
     """
     from torchvision.models.segmentation.deeplabv3 import ASPP
 
@@ -54,8 +55,10 @@ def __getattr__(
 
 
 class DeepLabV3PlusResNet50(_ResNetBase):
-    """ResNet-50 dilated to output stride 8, ASPP (256 channels at stride 8) and DeepLabV3+'s projected
-    stride-4 low-level features as the skip.
+    """ResNet-50 dilated to output stride 8 with ASPP, and DeepLabV3+'s projected stride-4 skip.
+
+    The ASPP gives 256 channels at stride 8; the skip is DeepLabV3+'s projection of the stride-4 low-level
+    features.
 
     Args:
         out_channels: ASPP channels (the paper: 256).
@@ -78,6 +81,7 @@ class DeepLabV3PlusResNet50(_ResNetBase):
         frozen_stages: int = 0,
         freeze_bn: bool = True,
     ) -> None:
+        """Build the dilated trunk, the ASPP and the skip projection, then load ``weights`` if any."""
         super().__init__()
         self.stages = 4
         self.trunk, channels = resnet_trunk("resnet50", 4)
@@ -101,5 +105,6 @@ class DeepLabV3PlusResNet50(_ResNetBase):
         return "trunk." + key  # torchvision ResNet-50
 
     def forward(self, images: torch.Tensor) -> BackboneOutput:  # n 3 h w
+        """``n 3 h w`` images -> ASPP features (``out_channels``, stride 8) and the skip (stride 4)."""
         x, skip = self._trunk(images)  # n 2048 h/8 w/8, n 256 h/4 w/4
         return BackboneOutput(self.aspp(x), self.project_skip(skip))

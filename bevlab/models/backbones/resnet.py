@@ -37,8 +37,9 @@ IMAGENET_STD = (0.229, 0.224, 0.225)
 
 
 def _dilate_basic_stage(stage: nn.Sequential, dilation: int, previous: int) -> None:
-    """Turn a stride-2 stage of BasicBlocks into a stride-1 dilated one (torchvision does it for
-    Bottlenecks).
+    """Turn a stride-2 stage of BasicBlocks into a stride-1 dilated one.
+
+    torchvision dilates Bottleneck stages itself (``replace_stride_with_dilation``), not BasicBlock ones.
     """
     from torchvision.models.resnet import BasicBlock
 
@@ -151,6 +152,7 @@ class ResNetBackbone(_ResNetBase):
         frozen_stages: int = 0,
         freeze_bn: bool = False,
     ) -> None:
+        """Build the trunk and the projections, then load ``weights`` if any."""
         super().__init__()
         self.stages = stages
         self.trunk, channels = resnet_trunk(name, stages)
@@ -164,5 +166,6 @@ class ResNetBackbone(_ResNetBase):
         self._init_common(frozen_stages, freeze_bn)
 
     def forward(self, images: torch.Tensor) -> BackboneOutput:  # n 3 h w
+        """``n 3 h w`` images -> features ``n out_channels h/8 w/8`` and skip ``n skip_channels h/4 w/4``."""
         x, skip = self._trunk(images)
         return BackboneOutput(self.project(x), self.project_skip(skip))

@@ -97,9 +97,7 @@ def load_into(
 
 
 def freeze(module: nn.Module) -> None:
-    """Stop gradients into ``module`` and keep its BatchNorm layers in eval mode (see
-    :func:`keep_frozen_bn`).
-    """
+    """Stop gradients into ``module`` and keep its BatchNorm layers in eval mode (:func:`keep_frozen_bn`)."""
     for p in module.parameters():
         p.requires_grad_(False)
     for m in module.modules():
