@@ -1,4 +1,6 @@
-"""``BEVPredictionWriter``: the callback with which ``bevlab predict`` writes pictures, probabilities, videos.
+r"""``BEVPredictionWriter``: the callback that writes ``bevlab predict``'s pictures, probabilities, videos.
+
+Used as::
 
     bevlab predict --config RUN/config.yaml --config configs/predict.yaml \
                    --ckpt_path RUN/checkpoints/last.ckpt
@@ -55,6 +57,7 @@ class BEVPredictionWriter(BasePredictionWriter):
         video_scale: float = 1.0,
         keep_predictions: bool = False,
     ) -> None:
+        """Check the options (a bad ``video`` fails here, before any prediction); nothing is written yet."""
         super().__init__(write_interval="batch")
         PredictionFiles(output_dir, (), None, pictures=pictures, video=video)  # validates the options early
         self.output_dir = Path(output_dir)
@@ -65,10 +68,12 @@ class BEVPredictionWriter(BasePredictionWriter):
         self.files: PredictionFiles | None = None
 
     def setup(self, trainer: L.Trainer, pl_module: L.LightningModule, stage: str) -> None:
+        """When predicting, tell the trainer not to keep the predictions unless ``keep_predictions``."""
         if stage == "predict" and not self.keep_predictions:
             trainer.predict_loop.return_predictions = False
 
     def on_predict_start(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        """Open the files under ``output_dir`` (several processes: each under its ``.rank<r>`` folder)."""
         self._samples: list[tuple[int, str, str, list[str]]] = []
         """This process's samples (dataset index, scene, token, files): what several processes merge."""
         if trainer.world_size > 1:  # a share of the samples: videos and the index come from the merge
@@ -94,6 +99,11 @@ class BEVPredictionWriter(BasePredictionWriter):
         batch_idx: int,
         dataloader_idx: int = 0,
     ) -> None:
+        """Write the files of every sample of the batch and record them for the merge.
+
+        Raises:
+            ValueError: ``prediction`` is not a dict with ``logits`` ``b K gh gw``.
+        """
         if self.files is None or not isinstance(prediction, dict) or "logits" not in prediction:
             raise ValueError("BEVPredictionWriter: predict_step must return a dict with 'logits' (b K gh gw)")
         for i, sample in enumerate(batch_samples(batch, prediction["logits"])):
@@ -103,6 +113,11 @@ class BEVPredictionWriter(BasePredictionWriter):
             self._samples.append((index, sample.scene, sample.token, [str(p) for p in written]))
 
     def on_predict_epoch_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        """Merge the processes' files on rank 0 (several processes), then make the videos and ``index.csv``.
+
+        Raises:
+            WriteError: rank 0 could not merge the files (on every process, so that none waits forever).
+        """
         super().on_predict_epoch_end(trainer, pl_module)
         if self.files is None:
             return
@@ -131,8 +146,12 @@ class BEVPredictionWriter(BasePredictionWriter):
         )
 
     def _merge(self, pl_module: L.LightningModule, shares: list[list]) -> PredictionFiles:
-        """Rank 0: every process's files moved under ``output_dir`` in dataset order, as one process names
-        them; the processes' folders removed.
+        """Rank 0: move every process's files under ``output_dir``, in dataset order, named as by one process.
+
+        The processes' folders are removed afterwards.
+
+        Raises:
+            WriteError: a process's files are not visible to process 0 (no shared file system).
         """
         files = self._files(pl_module, self.output_dir)
         samples = sorted((s for share in shares for s in share), key=lambda s: s[0])

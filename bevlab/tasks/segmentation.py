@@ -1,5 +1,6 @@
-"""``BEVSegmentationTask``: the one LightningModule of bevlab (a thin wrapper around
-:class:`~bevlab.models.BEVNet`).
+"""``BEVSegmentationTask``: the one LightningModule of bevlab.
+
+It is a thin wrapper around :class:`~bevlab.models.BEVNet`.
 
 Components are injected (``class_path`` in YAML): a backbone instance and factories for the parts whose sizes
 depend on others. Every ablation row (docs/protocol.md, "Ablation rows") is a YAML overlay of these arguments.
@@ -38,8 +39,9 @@ DEFAULT_LOSS_WEIGHTS = LossWeights()
 
 
 class BEVSegmentationTask(L.LightningModule):
-    """Train and evaluate BEV segmentation of static classes, objects and occlusion (docs/protocol.md,
-    "Network").
+    """Train and evaluate BEV segmentation of static classes, objects and occlusion (docs/protocol.md).
+
+    The network is that of docs/protocol.md, "Network".
 
     The task trains and computes: losses, the IoU metrics (logged as ``val/iou/<class>``, ...) and
     ``evaluation_results``; the callbacks of :mod:`bevlab.callbacks` present them (the IoU table, validation
@@ -53,8 +55,12 @@ class BEVSegmentationTask(L.LightningModule):
         bev_decoder: factory of the BEV decoder (default ``ResidualBEVDecoder``); None: the warped image-level
             outputs are the prediction (the paper's "Img" rows, trained on image-level labels only).
         post_mean: the "Post" baseline (see :class:`~bevlab.models.BEVNet`).
-        class_names: output channel order (static, objects, then ``occlusion`` when predicted); with ``grid``,
-            ``static_classes`` and ``object_classes`` linked from the data module by the CLI.
+        class_names: output channel order (static, objects, then ``occlusion`` when predicted); linked from
+            the data module by the CLI, as are the next three.
+        static_classes: the static classes, in order (linked from the data module).
+        object_classes: the object classes, in order (linked from the data module).
+        grid: the target BEV grid, a :class:`~bevlab.geometry.BEVGrid` or its fields (linked from the data
+            module; None: the default grid).
         margins: extended-grid margins (metres): left/right, near, far.
         class_frequencies: positive fraction per class on the training split (for the class weights); None:
             no class weights.
@@ -73,8 +79,9 @@ class BEVSegmentationTask(L.LightningModule):
             ``{class: value}``.
         eval_pose_noise_std: pose noise (metres) on the warps of non-reference frames at validation, test
             and predict.
-        optimizer / lr_scheduler: injected by LightningCLI (``OptimizerCallable`` / ``LRSchedulerCallable``);
-            a scheduler with ``steps_per_batch`` (``bevlab.optim.CosineAnnealing``) is planned over the run's
+        optimizer: injected by LightningCLI (an ``OptimizerCallable``; default Adam).
+        lr_scheduler: injected by LightningCLI (an ``LRSchedulerCallable``; None: a constant rate); a
+            scheduler with ``steps_per_batch`` (``bevlab.optim.CosineAnnealing``) is planned over the run's
             optimizer steps and stepped after each.
         monitor: the logged metric a scheduler such as ReduceLROnPlateau follows.
         val_images: deprecated and ignored (kept so that older configs and checkpoints load): validation
@@ -108,6 +115,12 @@ class BEVSegmentationTask(L.LightningModule):
         monitor: str = "val/iou_mean",
         val_images: int | None = None,
     ) -> None:
+        """Check the class layout and the options, and build the network, the loss and the metrics.
+
+        Raises:
+            ConfigError: an option that does not fit (the class layout, margins, thresholds, class weighting,
+                ``supervise_warped_image`` with a BEV decoder); the error names it.
+        """
         super().__init__()
         with warnings.catch_warnings():
             # Lightning suggests ignore=['backbone']; that would break load_from_checkpoint under
@@ -180,9 +193,11 @@ class BEVSegmentationTask(L.LightningModule):
 
     # ------------------------------------------------------------------------------------------------ steps
     def forward(self, batch: Mapping[str, torch.Tensor]) -> BEVNetOutput:
+        """The network's output for a clip batch (:meth:`bevlab.models.BEVNet.forward`)."""
         return self.net(batch)
 
     def training_step(self, batch: Mapping[str, torch.Tensor], batch_idx: int) -> torch.Tensor:
+        """Log the loss terms and return the total; a non-finite loss raises :class:`NonFiniteLossError`."""
         out = self.net(batch)
         terms = self.loss(out, batch)
         bs = batch["images"].shape[0]
@@ -197,8 +212,10 @@ class BEVSegmentationTask(L.LightningModule):
         return terms["loss"]
 
     def _stop_on_nonfinite_loss(self, terms: Mapping[str, torch.Tensor], batch: Mapping) -> None:
-        """Raise :class:`NonFiniteLossError` before the bad loss reaches backward / the optimiser: the weights
-        and every checkpoint written so far stay as they were (Lightning saves nothing on an exception).
+        """Raise :class:`NonFiniteLossError` before the bad loss reaches backward and the optimiser.
+
+        The weights and every checkpoint written so far stay as they were (Lightning saves nothing on an
+        exception).
         """
         values = ", ".join(f"{k}={float(v):.4g}" for k, v in terms.items())
         where = f"scenes {sorted(set(batch['scene']))}" if "scene" in batch else "this batch"
@@ -229,7 +246,9 @@ class BEVSegmentationTask(L.LightningModule):
         return self._eval_step("test", batch, batch_idx)
 
     def predict_step(self, batch: Mapping[str, torch.Tensor], batch_idx: int) -> dict:
-        """``{"token", "scene", "logits" (b K gh gw; probabilities = logits.sigmoid()), "class_names"}``;
+        """``{"token", "scene", "logits", "class_names"}`` of a batch, for the prediction writer.
+
+        ``logits`` are ``b K gh gw`` (probabilities: ``logits.sigmoid()``);
         :class:`~bevlab.tasks.BEVPredictionWriter` writes them as files.
         """
         out = self.net(batch)
@@ -242,9 +261,11 @@ class BEVSegmentationTask(L.LightningModule):
 
     # ------------------------------------------------------------------------------------------------ epochs
     def on_validation_epoch_end(self) -> None:
+        """Log the val IoU values, keep them in ``evaluation_results``, reset the metrics."""
         self._end_epoch("val")
 
     def on_test_epoch_end(self) -> None:
+        """Log the test IoU values, keep them in ``evaluation_results``, reset the metrics."""
         self._end_epoch("test")
 
     def _end_epoch(self, stage: str) -> None:
@@ -280,6 +301,11 @@ class BEVSegmentationTask(L.LightningModule):
 
     # ------------------------------------------------------------------------------------------------ optim
     def configure_optimizers(self):
+        """The optimizer of the trainable parameters and its scheduler, if any.
+
+        A scheduler with ``steps_per_batch`` is planned over the run and stepped after every optimizer step;
+        another one follows ``monitor``.
+        """
         params = [p for p in self.parameters() if p.requires_grad]
         optimizer = self.optimizer_factory(params)
         if self.lr_scheduler_factory is None:
