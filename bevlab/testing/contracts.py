@@ -89,8 +89,9 @@ def _random_weights(like: torch.Tensor, g: torch.Generator) -> torch.Tensor:
 def _aggregator_inputs(
     g: torch.Generator, b: int, t: int, c: int, hw: tuple[int, int]
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """float64 ``b t c h w`` signed features (mostly negative) and a ``b t 1 h w`` mask with a cell seen by no
-    frame (0, 0) and one seen by the first frame only (0, 1).
+    """float64 ``b t c h w`` signed features (mostly negative) and a ``b t 1 h w`` mask with two test cells.
+
+    Cell (0, 0) is seen by no frame, cell (0, 1) by the first frame only.
     """
     x = torch.randn(b, t, c, *hw, generator=g, dtype=torch.float64) * 3 - 2
     mask = torch.rand(b, t, 1, *hw, generator=g) < 0.6
@@ -112,8 +113,9 @@ def check_aggregator(
     atol: float = 1e-6,
     rtol: float = 1e-6,
 ) -> None:
-    """Check a :class:`~bevlab.models.TemporalAggregator` (``x`` ``b t c h w``, ``mask`` ``b t 1 h w`` ->
-    ``b c h w``).
+    """Check a :class:`~bevlab.models.TemporalAggregator` against its contract.
+
+    The contract: ``x`` ``b t c h w`` and ``mask`` ``b t 1 h w`` -> ``b c h w``.
 
     ``aggregator`` is the factory the network calls as ``aggregator(channels)`` (usually the class, or a
     ``functools.partial`` of it) or a built module for ``channels``. Run in float64 (a copy, eval mode) for
@@ -210,8 +212,7 @@ def check_backbone(
     atol: float = 1e-4,
     rtol: float = 1e-4,
 ) -> None:
-    """Check a :class:`~bevlab.models.Backbone` (``images`` ``n 3 h w`` in [0, 1] -> stride-8 features and a
-    stride-4 skip).
+    """Check a :class:`~bevlab.models.Backbone`: ``n 3 h w`` images in [0, 1] -> stride-8 and stride-4 maps.
 
     ``backbone`` is a built module (checked on a copy) or a callable without arguments (e.g. the class). The
     image sizes must be multiples of 8 (the network resizes to that). Rules:
@@ -291,8 +292,9 @@ def check_image_branch(
     atol: float = 1e-5,
     rtol: float = 1e-5,
 ) -> None:
-    """Check an :class:`~bevlab.models.ImageBranch` factory ``(in_channels, skip_channels, num_static,
-    num_objects) -> ImageBranch``, with ``num_objects`` and with 0 objects.
+    """Check an :class:`~bevlab.models.ImageBranch` factory, with ``num_objects`` and with 0 objects.
+
+    The network calls it as ``factory(in_channels, skip_channels, num_static, num_objects)``.
 
     Rules: ``num_static`` / ``num_objects`` attributes as built; ``decode_static`` of ``n c h/8 w/8`` features
     and an ``n cs h/4 w/4`` skip gives ``n num_static h/4 w/4`` finite float32 logits, images independent in
@@ -364,8 +366,9 @@ def check_bev_decoder(
     atol: float = 1e-5,
     rtol: float = 1e-5,
 ) -> None:
-    """Check a :class:`~bevlab.models.BEVDecoder` factory ``(in_channels, skip_channels, num_outputs,
-    extended_grid, target_grid) -> BEVDecoder``.
+    """Check a :class:`~bevlab.models.BEVDecoder` factory.
+
+    The network calls it as ``factory(in_channels, skip_channels, num_outputs, extended_grid, target_grid)``.
 
     The extended grid is ``grid.extended(*margins, multiple=8)`` (as :class:`~bevlab.models.BEVNet` builds
     it). Rules: ``forward(x, skip)`` with ``x`` ``b in_channels`` on the extended grid at stride 8 and

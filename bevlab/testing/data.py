@@ -54,9 +54,10 @@ def _rot_y(a: torch.Tensor) -> torch.Tensor:
 def forward_camera(
     ego_xy: torch.Tensor, ego_yaw: torch.Tensor, height: float = 1.5, pitch: float = 0.05
 ) -> torch.Tensor:
-    """``world_from_cam`` ``(..., 4, 4)`` of a front camera (``height`` m, tilted down by ``pitch`` rad, 1.5 m
-    ahead of the ego origin) on ego cars at ``ego_xy`` ``(..., 2)`` heading ``ego_yaw`` ``(...)`` (rad, from
-    +X).
+    """``world_from_cam`` ``(..., 4, 4)`` of a front camera on ego cars at ``ego_xy`` heading ``ego_yaw``.
+
+    The camera sits ``height`` m above the ground and 1.5 m ahead of the ego origin, tilted down by ``pitch``
+    rad. ``ego_xy`` is ``(..., 2)`` world metres, ``ego_yaw`` ``(...)`` rad from +X.
     """
     ego_yaw = torch.as_tensor(ego_yaw, dtype=torch.float64)
     ego_xy = torch.as_tensor(ego_xy, dtype=torch.float64)
@@ -99,8 +100,9 @@ def _own_image_labels(
     image_hw: tuple[int, int],
     stride: int,
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """Each frame's own BEV labels (``t K gh gw``) warped into its image at ``stride``: ``t K ih iw``, ``t 1
-    ih iw``.
+    """Each frame's own BEV labels (``t K gh gw``) warped into its image at ``stride``.
+
+    Returns the labels ``t K ih iw`` and their validity mask ``t 1 ih iw``.
     """
     own_h = img_from_bev(k, invert_rigid(world_from_cam), world_from_cam)  # t 3 3
     out_hw = label_hw(image_hw, stride)
@@ -205,8 +207,10 @@ _OBJECTS = {  # class: (width m, length m, rgb, where)
 
 
 def _world(g: torch.Generator, grid: BEVGrid, static: Sequence[str], objects: Sequence[str]):
-    """Random world on ``grid`` (BEV = world X, Y): class maps ``C gh gw`` (static then objects), an RGB
-    texture ``3 gh gw`` and the road centre line ``X(Y)`` as a function.
+    """Random world on ``grid`` (BEV = world X, Y): class maps, an RGB texture and the road centre line.
+
+    The class maps are ``C gh gw`` (static then objects), the texture ``3 gh gw``; the centre line is a
+    function ``X(Y)``.
     """
     u = lambda lo, hi: lo + (hi - lo) * torch.rand((), generator=g, dtype=torch.float64).item()  # noqa: E731
     a, b, c = u(-2.0, 2.0), u(-0.08, 0.08), u(-0.002, 0.002)
@@ -355,20 +359,28 @@ def warped_world_clip(
 
 
 class WarpedWorldDataset(Dataset):
-    """``num_clips`` clips of :func:`warped_world_clip` (``index`` offset by ``first``), generated on first
-    access and kept in memory.
+    """``num_clips`` clips of :func:`warped_world_clip` (``index`` offset by ``first``), kept in memory.
+
+    Each clip is generated on first access.
     """
 
     def __init__(self, num_clips: int, first: int = 0, **clip_kwargs) -> None:
+        """Keep the options (``clip_kwargs``: those of :func:`warped_world_clip`); nothing is made yet."""
         self.num_clips = num_clips
         self.first = first
         self.clip_kwargs = clip_kwargs
         self._cache: dict[int, dict] = {}
 
     def __len__(self) -> int:
+        """``num_clips``."""
         return self.num_clips
 
     def __getitem__(self, index: int) -> dict:
+        """The clip ``index`` (generated on first access).
+
+        Raises:
+            IndexError: ``index`` is outside ``[0, num_clips)``.
+        """
         if not 0 <= index < self.num_clips:
             raise IndexError(index)
         if index not in self._cache:
@@ -379,13 +391,24 @@ class WarpedWorldDataset(Dataset):
 class WarpedWorldDataModule(BEVDataModule):
     """A tiny learnable :class:`~bevlab.data.BEVDataModule` (see the module docstring).
 
+    Each clip is its own world ("scene"), and the stages' worlds are disjoint unless ``val_on_train``.
+
     Args:
-        train_clips / val_clips / test_clips: number of clips of each stage (``test_clips`` None: as many as
-            ``val_clips``); each clip is its own world ("scene"), and the stages' worlds are disjoint unless
-            ``val_on_train``, which evaluates (val and test) on the training clips: for overfit tests.
-        frames / ref_index: clip length and reference frame; frame_gap_m: ego travel between frames (metres).
-        image_size: ``(H, W)`` of the rendered images; grid: the target BEV grid.
-        static_classes / object_classes / predict_occlusion: the class layout (the occlusion map is empty).
+        train_clips: number of training clips.
+        val_clips: number of validation clips.
+        test_clips: number of test clips (None: as many as ``val_clips``).
+        frames: clip length.
+        ref_index: the reference frame among the ``frames``.
+        frame_gap_m: ego travel between frames (metres).
+        image_size: ``(H, W)`` of the rendered images.
+        grid: the target BEV grid (None: the default grid).
+        static_classes: the static classes of the layout.
+        object_classes: the object classes of the layout.
+        predict_occlusion: add the occlusion map (it is empty: the world has no occluders).
+        image_label_stride: stride of the image-level labels.
+        batch_size: clips per batch.
+        val_on_train: evaluate (val and test) on the training clips: for overfit tests.
+        seed: seed of the worlds.
     """
 
     def __init__(
@@ -406,6 +429,11 @@ class WarpedWorldDataModule(BEVDataModule):
         val_on_train: bool = False,
         seed: int = 0,
     ) -> None:
+        """Check ``ref_index`` and keep the clip options; clips are generated on first access.
+
+        Raises:
+            ValueError: ``ref_index`` is not among the ``frames``.
+        """
         super().__init__()
         if not 0 <= ref_index < frames:
             raise ValueError(f"WarpedWorldDataModule: ref_index {ref_index} is not among {frames} frames")
@@ -447,6 +475,7 @@ class WarpedWorldDataModule(BEVDataModule):
         return [f"world{ds.first + i}" for i in range(len(ds))]
 
     def train_dataloader(self) -> DataLoader:
+        """The training clips, shuffled repeatably (a generator seeded with 0)."""
         return DataLoader(
             self._dataset("train"),
             batch_size=self.batch_size,
@@ -455,9 +484,11 @@ class WarpedWorldDataModule(BEVDataModule):
         )
 
     def val_dataloader(self) -> DataLoader:
+        """The validation clips (the training ones with ``val_on_train``), each once."""
         return self._eval_loader("val")
 
     def test_dataloader(self) -> DataLoader:
+        """The test clips (the training ones with ``val_on_train``), each once."""
         return self._eval_loader("test")
 
     def _eval_loader(self, stage: str) -> DataLoader:
@@ -467,6 +498,7 @@ class WarpedWorldDataModule(BEVDataModule):
         return DataLoader(dataset, batch_size=self.batch_size, sampler=sampler)
 
     def predict_dataloader(self) -> DataLoader:
+        """The test clips, as :meth:`test_dataloader`."""
         return self.test_dataloader()
 
     def class_frequencies(self) -> dict[str, float]:

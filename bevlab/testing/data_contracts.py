@@ -1,4 +1,6 @@
-"""Contract checkers of the data: a batch against :mod:`bevlab.data.batch`, a data module against
+"""Contract checkers of the data: a batch, and a data module.
+
+A batch is checked against :mod:`bevlab.data.batch`, a data module against
 :class:`~bevlab.data.BEVDataModule`. Like :mod:`bevlab.testing.contracts`, they raise :class:`AssertionError`
 naming the broken rule.
 """
