@@ -1,5 +1,6 @@
-"""Visualisation: BEV maps, TP/FN/FP overlays, camera projections, sample pictures and videos (reusable by
-``bevlab viz``, ``bevlab predict``'s writer and the task's validation pictures).
+"""Visualisation: BEV maps, TP/FN/FP overlays, camera projections, sample pictures and videos.
+
+Shared by ``bevlab viz``, ``bevlab predict``'s writer and the task's validation pictures.
 """
 
 from bevlab.viz.bev import (

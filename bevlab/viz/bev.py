@@ -62,9 +62,10 @@ def colour_labels(
     region: np.ndarray | torch.Tensor | None = None,
     background: tuple[int, int, int] = (15, 15, 15),
 ) -> np.ndarray:
-    """``K h w`` bool masks -> ``h w 3`` picture, later classes painted over earlier ones, the occlusion map
-    darkening what is under it (so that occluded classes stay visible); cells outside ``region`` (``h w``
-    bool) black.
+    """``K h w`` bool masks -> ``h w 3`` uint8 picture in class colours, far at the top.
+
+    Later classes are painted over earlier ones; the occlusion map darkens what is under it (so that occluded
+    classes stay visible); cells outside ``region`` (``h w`` bool) are black.
     """
     m = _np(masks).astype(bool)
     out = np.empty((*m.shape[1:], 3), dtype=np.uint8)
@@ -84,8 +85,10 @@ def confusion_map(
     truth: np.ndarray | torch.Tensor,
     region: np.ndarray | torch.Tensor | None = None,
 ) -> np.ndarray:
-    """One class: true positives green, false negatives blue, false positives red, true negatives dark grey
-    and cells outside ``region`` black (the paper's figures).
+    """One class's ``h w`` prediction against its truth as an ``h w 3`` uint8 picture, far at the top.
+
+    As in the paper's figures: true positives green, false negatives blue, false positives red, true
+    negatives dark grey and cells outside ``region`` black.
     """
     p, t = _np(pred).astype(bool), _np(truth).astype(bool)
     out = np.empty((*p.shape, 3), dtype=np.uint8)
@@ -118,9 +121,16 @@ def prediction_panel(
     """A grid of tiles: ground truth and prediction in class colours, then one TP/FN/FP tile per class.
 
     Args:
-        logits: ``K h w``; labels: ``K h w`` bool; region: ``h w`` bool (the evaluated cells).
+        logits: ``K h w`` BEV logits.
+        labels: ``K h w`` bool ground truth.
+        region: ``h w`` bool, the evaluated cells.
+        class_names: the channel order of ``logits`` and ``labels``.
         thresholds: probability threshold(s) for the prediction.
+        columns: tiles per row.
         min_tile: small grids are enlarged (nearest, by an integer factor) to at least this many pixels.
+
+    Returns:
+        The ``H W 3`` uint8 picture.
     """
     return tile_sheet(panel_tiles(logits, labels, region, class_names, thresholds, min_tile), columns)
 

@@ -40,8 +40,10 @@ def project_to_image(
     grid: BEVGrid,
     image_hw: tuple[int, int],
 ) -> torch.Tensor:
-    """``K gh gw`` bool BEV masks -> ``K h w`` bool masks of the pixels whose ground point lies in a True cell
-    (nearest cell; pixels above the horizon or outside the grid are False).
+    """``K gh gw`` bool BEV masks -> ``K h w`` bool masks of the pixels whose ground point is in a True cell.
+
+    ``image_hw`` is the image's ``(h, w)``; the pixel's nearest cell counts; pixels above the horizon or
+    outside the grid are False.
     """
     warped, hit = warp_bev_to_image(
         masks[None].float().cpu(), img_from_bev_[None].cpu(), grid, image_hw, image_hw, mode="nearest"
@@ -58,9 +60,10 @@ def camera_overlay(
     alpha: float = 0.5,
     skip: Sequence[str] = NOT_IN_THE_IMAGE,
 ) -> np.ndarray:
-    """The image with the BEV ``masks`` (``K gh gw`` bool, e.g. thresholded predictions) painted onto the
-    ground in class colours, later classes over earlier ones, blended with ``alpha``. Returns ``h w 3``
-    uint8.
+    """The image with the BEV ``masks`` painted onto the ground in class colours; ``h w 3`` uint8.
+
+    ``masks`` are ``K gh gw`` bool (e.g. thresholded predictions); later classes are painted over earlier
+    ones, blended with ``alpha``.
     """
     rgb = to_rgb_uint8(image)
     h, w = rgb.shape[:2]

@@ -75,8 +75,10 @@ def sample_picture(
     thresholds: float | Sequence[float] = 0.5,
     columns: int = 4,
 ) -> np.ndarray:
-    """The picture of one sample (module docstring) as ``h w 3`` uint8 RGB: a first row with the camera
-    image (two tiles wide), the truth and the prediction, then the TP/FN/FP tiles, ``columns`` per row.
+    """The picture of one sample (module docstring) as ``h w 3`` uint8 RGB.
+
+    A first row holds the camera image (two tiles wide), the truth and the prediction; the TP/FN/FP tiles
+    follow, ``columns`` per row.
     """
     thr = torch.as_tensor(thresholds, dtype=torch.float32).expand(sample.logits.shape[0])
     predicted = sample.logits.sigmoid() > thr[:, None, None]  # K gh gw
@@ -134,7 +136,9 @@ def _safe(name: str) -> str:
 
 
 class PredictionFiles:
-    """Writes what ``bevlab predict`` and ``bevlab viz`` produce under ``out``:
+    """Writes what ``bevlab predict`` and ``bevlab viz`` produce under ``out``.
+
+    Files:
 
     - ``<scene>/<NNNN>_<token>.png``: the picture of every sample (``pictures``), NNNN counting the scene's
       samples in the order written (time order for clip data modules);
@@ -142,6 +146,17 @@ class PredictionFiles:
       (``probabilities``);
     - ``<scene>.mp4`` / ``<scene>.gif``: a video of each scene's pictures (``video``), by :meth:`finish`;
     - ``index.csv``: one row per sample (scene, number, token, files).
+
+    Args:
+        out: the output folder.
+        class_names: the channel order of the samples' logits.
+        grid: the BEV grid of the logits.
+        thresholds: probability threshold(s) of the drawn prediction.
+        pictures: write a picture per sample.
+        probabilities: write the probabilities per sample.
+        video: ``mp4``, ``gif``, or None (also ``""`` or ``none``): no video.
+        fps: frames per second of the videos.
+        video_scale: resize factor of the video frames.
     """
 
     def __init__(
@@ -156,6 +171,11 @@ class PredictionFiles:
         fps: float = 2.0,
         video_scale: float = 1.0,
     ) -> None:
+        """Check the options; nothing is written yet.
+
+        Raises:
+            ValueError: an unknown ``video`` format, or a video without pictures.
+        """
         if video in ("", "none"):
             video = None
         if video is not None and video not in VIDEO_FORMATS:
@@ -197,9 +217,10 @@ class PredictionFiles:
         return written
 
     def adopt(self, scene_name: str, token: str, files: Sequence[Path]) -> list[Path]:
-        """Take over the files of a sample that another writer wrote (e.g. another process's, under another
-        folder) as the next sample of its scene here: they are moved to the names :meth:`write` would have
-        given them. Returns their new paths.
+        """Take over the files of a sample that another writer wrote, as the next sample of its scene here.
+
+        The other writer is e.g. another process's, under another folder; the files are moved to the names
+        :meth:`write` would have given them. Returns their new paths.
         """
         scene, number, stem = self._next_stem(scene_name, token)
         stem.parent.mkdir(parents=True, exist_ok=True)

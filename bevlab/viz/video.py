@@ -23,8 +23,10 @@ def _read(frame: np.ndarray | str | Path) -> np.ndarray:
 def write_video(
     frames: Iterable[np.ndarray | str | Path], path: str | Path, fps: float = 2.0, scale: float = 1.0
 ) -> Path:
-    """Write ``h w 3`` uint8 RGB frames (arrays or picture files, all the same size) as ``path``'s format
-    (``.mp4`` or ``.gif``), ``scale`` resizing every frame (GIFs get large: e.g. 0.5).
+    """Write ``h w 3`` uint8 RGB frames (arrays or picture files, all the same size) as a video.
+
+    The format is ``path``'s (``.mp4`` or ``.gif``); ``scale`` resizes every frame (GIFs get large: e.g.
+    0.5).
 
     The file is written next to its final name and renamed at the end, so an interrupted run leaves no
     truncated video.
