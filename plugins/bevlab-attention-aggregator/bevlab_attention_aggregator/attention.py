@@ -31,6 +31,11 @@ class AttentionAggregator(TemporalAggregator):
     """
 
     def __init__(self, channels: int, hidden: int = 16, kernel_size: int = 3, context: bool = True) -> None:
+        """Build the scoring network, its last convolution at zero (uniform weights at the start).
+
+        Raises:
+            ValueError: ``kernel_size`` is not odd and positive, or ``channels`` or ``hidden`` < 1.
+        """
         super().__init__()
         if kernel_size < 1 or kernel_size % 2 == 0:
             raise ValueError(f"AttentionAggregator: kernel_size must be odd and positive, got {kernel_size}")
@@ -50,6 +55,11 @@ class AttentionAggregator(TemporalAggregator):
         nn.init.zeros_(self.score[-1].bias)
 
     def forward(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        """``x`` ``b t c h w`` and bool ``mask`` ``b t 1 h w`` -> the attention-weighted ``b c h w``.
+
+        Raises:
+            ValueError: the shapes do not match.
+        """
         if x.ndim != 5 or mask.shape != (x.shape[0], x.shape[1], 1, *x.shape[3:]):
             raise ValueError(
                 f"AttentionAggregator: expected x b t c h w and mask b t 1 h w, got {tuple(x.shape)} and "

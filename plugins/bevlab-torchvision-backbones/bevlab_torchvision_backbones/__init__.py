@@ -1,5 +1,6 @@
-"""bevlab plugin: :class:`TorchvisionFeaturesBackbone`, torchvision's MobileNet and EfficientNet encoders at
-output stride 8 (a :class:`bevlab.models.Backbone`).
+"""bevlab plugin: :class:`TorchvisionFeaturesBackbone`, torchvision's MobileNet and EfficientNet encoders.
+
+They run at output stride 8, as a :class:`bevlab.models.Backbone`.
 
 Registered through the ``bevlab.plugins`` entry-point group (see ``pyproject.toml``): once installed, YAML
 configs name it ``class_path: TorchvisionFeaturesBackbone``.

@@ -45,8 +45,9 @@ def block_strides(features: nn.Sequential, probe: int = 64) -> list[tuple[int, i
 
 
 def dilate(blocks: nn.Sequential) -> None:
-    """Turn the strided convolutions of ``blocks`` into stride 1 and dilate every later spatial convolution,
-    so the output keeps the input's stride (the DeepLab trick; the weights stay valid).
+    """Turn the strided convolutions of ``blocks`` into stride 1 and dilate every later spatial convolution.
+
+    So the output keeps the input's stride (the DeepLab trick; the weights stay valid).
     """
     dilation = 1
     for conv in (m for m in blocks.modules() if isinstance(m, nn.Conv2d)):
@@ -85,6 +86,11 @@ class TorchvisionFeaturesBackbone(Backbone):
         weights: str | None = None,
         freeze_bn: bool = False,
     ) -> None:
+        """Build the trunk (dilated after stride 8) and the projections, then load ``weights`` if any.
+
+        Raises:
+            ValueError: an unknown ``name``, or ``extra_stages`` not 0, 1 or 2.
+        """
         super().__init__()
         if name not in SUPPORTED:
             raise ValueError(
@@ -118,18 +124,20 @@ class TorchvisionFeaturesBackbone(Backbone):
             freeze_batchnorm(self.features)
 
     def _translate_torchvision(self, key: str) -> str | None:
-        """torchvision keys (``features.<i>...``, ``classifier...``) -> this module's (None: not kept)."""
+        """Map torchvision keys (``features.<i>...``, ``classifier...``) to this module's (None: not kept)."""
         parts = key.split(".")
         if parts[0] != "features" or int(parts[1]) >= len(self.features):
             return None
         return key
 
     def train(self, mode: bool = True):
+        """Set the train or eval mode, keeping frozen BatchNorm layers in eval mode."""
         super().train(mode)
         keep_frozen_bn(self)
         return self
 
     def forward(self, images: torch.Tensor) -> BackboneOutput:  # n 3 h w
+        """``n 3 h w`` RGB in [0, 1] -> features (``out_channels``, stride 8) and skip (stride 4)."""
         x = (images - self.mean) / self.std
         skip = x
         for i, block in enumerate(self.features):
