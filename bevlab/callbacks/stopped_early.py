@@ -1,6 +1,6 @@
 """``StoppedEarlyNotice``: say when training stopped before the steps it planned, and how to continue it.
 
-Stoppers: a ``max_time`` guard, early stopping, any callback that set ``trainer.should_stop``.
+What stops it: a ``max_time`` guard, early stopping, any callback that set ``trainer.should_stop``.
 """
 
 from __future__ import annotations
@@ -17,10 +17,10 @@ from lightning.pytorch.callbacks import Callback, EarlyStopping, Timer
 class StoppedEarlyNotice(Callback):
     """After ``fit``, say when fewer optimizer steps ran than the trainer planned.
 
-    Planned: ``trainer.estimated_stepping_batches`` (``max_epochs`` x batches, or ``max_steps``). The notice,
-    printed below the last IoU table, says what stopped training, ``N of M planned steps``, that the model is
-    under-trained (the table is not what the configuration trains to), and how to continue from the last
-    checkpoint. Rank 0 only; nothing under ``fast_dev_run``.
+    The plan is ``trainer.estimated_stepping_batches`` (``max_epochs`` x batches, or ``max_steps``). The
+    notice, printed below the last IoU table, says what stopped training, ``N of M planned steps``, that the
+    model is under-trained (the table is not what the configuration trains to), and how to continue from the
+    last checkpoint. Rank 0 only; nothing under ``fast_dev_run``.
 
     Attributes:
         command: the ``bevlab`` arguments of this run (``["fit", "--config", ...]``), set by the ``bevlab``

@@ -85,7 +85,7 @@ def warp_image_to_bev(
 
 
 def sample_at(x: torch.Tensor, coords: torch.Tensor, mode: str = "bilinear") -> torch.Tensor:
-    """Sample ``x`` (``n c h w``) at a sampling grid ``coords`` (``n oh ow 2``) of one of the functions above.
+    """Sample ``x`` (``n c h w``) at the sampling grid ``coords`` (``n oh ow 2``): ``n c oh ow``.
 
     The grids come from :func:`bev_sampling_grid` or :func:`image_sampling_grid`; the result is 0 where the
     grid rejected a cell (its coordinates lie far outside, so not even a bilinear footprint reaches in).

@@ -95,7 +95,7 @@ class StaticObjectImageBranch(ImageBranch):
         return self.static_decoder(features, skip)  # n s h/4 w/4
 
     def decode_objects(self, features: torch.Tensor, skip: torch.Tensor) -> torch.Tensor | None:
-        """Reference frames ``b ...`` -> ``b num_objects h/4 w/4`` logits, or None without object classes."""
+        """The reference frames' maps -> ``b num_objects h/4 w/4`` logits; None without object classes."""
         if self.object_decoder is None:
             return None
         return self.object_decoder(features, skip)  # b o h/4 w/4

@@ -39,7 +39,7 @@ DEFAULT_LOSS_WEIGHTS = LossWeights()
 
 
 class BEVSegmentationTask(L.LightningModule):
-    """Train and evaluate BEV segmentation of static classes, objects and occlusion (docs/protocol.md).
+    """Train and evaluate BEV segmentation of static classes, objects and occlusion.
 
     The network is that of docs/protocol.md, "Network".
 
@@ -118,8 +118,12 @@ class BEVSegmentationTask(L.LightningModule):
         """Check the class layout and the options, and build the network, the loss and the metrics.
 
         Raises:
-            ConfigError: an option that does not fit (the class layout, margins, thresholds, class weighting,
-                ``supervise_warped_image`` with a BEV decoder); the error names it.
+            ValueError: ``class_names`` is not ``static_classes`` + ``object_classes`` (+ occlusion), or a
+                network or loss option is out of its range.
+            ConfigError: bad margins, thresholds or class weighting, or ``supervise_warped_image`` with a BEV
+                decoder; the error names the option.
+            ComponentError: a component does not fit its extension point.
+            TypeError: ``grid`` is neither a :class:`~bevlab.geometry.BEVGrid` nor a mapping of its fields.
         """
         super().__init__()
         with warnings.catch_warnings():

@@ -154,7 +154,8 @@ class PredictionFiles:
         thresholds: probability threshold(s) of the drawn prediction.
         pictures: write a picture per sample.
         probabilities: write the probabilities per sample.
-        video: ``mp4``, ``gif``, or None (also ``""`` or ``none``): no video.
+        video: ``mp4`` or ``gif``: a video of each scene, made by :meth:`finish`; None, ``""`` or ``none``:
+            no video.
         fps: frames per second of the videos.
         video_scale: resize factor of the video frames.
     """
