@@ -129,8 +129,8 @@ class NuScenesDataModule(ClipDataModule):
             run with the file's name; ``skip`` replaces it by the next good sample with a warning, and the
             ``bevlab.callbacks.SkippedSamples`` callback prints the epoch's count at its end (docs/data.md).
         cache_index: keep the camera-keyframe index in the data home (:mod:`bevlab.data.index_cache`), so
-            that only the first ``setup`` on a dataroot loads its tables (v1.0-trainval: a minute and several
-            GB); a changed table file rebuilds it.
+            that only the first ``setup`` on a dataroot loads its tables (the seven a camera index needs); a
+            changed table file rebuilds it.
     """
 
     def __init__(
@@ -396,12 +396,13 @@ class NuScenesDataModule(ClipDataModule):
         ``setup``: neither the devkit object nor the tables reach the datasets (or the DataLoader workers).
         """
         from bevlab.data.index_cache import CameraIndex, cache_path, read_index, write_index
-        from bevlab.data.nuscenes_records import load_nuscenes
+        from bevlab.data.labels.nuscenes_tables import CAMERA_INDEX_TABLES
+        from bevlab.data.nuscenes_records import load_tables
 
         path = cache_path(self.dataroot, self.version, self.camera) if self.cache_index else None
         cached, nusc = read_index(path), None
         if cached is None:
-            nusc = load_nuscenes(self.dataroot, self.version)
+            nusc = load_tables(self.dataroot, self.version, CAMERA_INDEX_TABLES)
             cached = CameraIndex([s["channel"] for s in nusc.sensor], [s["name"] for s in nusc.scene])
         if self.camera not in cached.channels:
             raise ConfigError(f"camera {self.camera!r} is not a sensor of {self.dataroot}/{self.version}")
@@ -410,7 +411,7 @@ class NuScenesDataModule(ClipDataModule):
         todo = [n for n in wanted if n not in cached.scenes]
         if todo:
             if nusc is None:
-                nusc = load_nuscenes(self.dataroot, self.version)
+                nusc = load_tables(self.dataroot, self.version, CAMERA_INDEX_TABLES)
             cached.scenes.update(index_scenes(nusc, self.camera, todo))
             del nusc
             write_index(path, cached)

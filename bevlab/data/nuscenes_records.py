@@ -8,12 +8,12 @@ and the field. :mod:`bevlab.data.nuscenes` (indexing) and :mod:`bevlab.data.labe
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
 
-from bevlab.data.labels.nuscenes_tables import NuScenesTables
+from bevlab.data.labels.nuscenes_tables import TABLE_NAMES, NuScenesTables
 from bevlab.data.records import file_key, image_side, path_under, record_field
 from bevlab.errors import DataError
 
@@ -47,11 +47,13 @@ def load_nuscenes(dataroot: str | Path, version: str):
     )
 
 
-def load_tables(dataroot: str | Path, version: str) -> NuScenesTables:
-    """The tables as :class:`NuScenesTables` (what label generation reads: the devkit's records without
-    importing it); errors as :func:`load_nuscenes`.
+def load_tables(dataroot: str | Path, version: str, tables: Sequence[str] = TABLE_NAMES) -> NuScenesTables:
+    """The tables as :class:`NuScenesTables` (the devkit's records without importing it); errors as
+    :func:`load_nuscenes`.
+
+    Label generation reads all 13; a camera-keyframe index only :data:`CAMERA_INDEX_TABLES`.
     """
-    return _load_checked(lambda: NuScenesTables(dataroot, version), dataroot, version)
+    return _load_checked(lambda: NuScenesTables(dataroot, version, tables), dataroot, version)
 
 
 def _load_checked(load: Callable, dataroot: str | Path, version: str):

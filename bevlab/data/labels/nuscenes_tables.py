@@ -5,8 +5,9 @@ scipy): about 4 s on a 2-core machine, more than labelling 400 keyframes. :class
 same 13 JSON tables with the ``json`` module and builds the devkit's token index and reverse index
 (``sample['data']``, ``sample['anns']``, ``sample_annotation['category_name']``, ``sample_data['channel']``
 and ``['sensor_modality']``), so records are the dicts ``NuScenes`` would hold and ``get(table, token)``
-behaves like ``NuScenes.get`` (a ``KeyError`` for a missing token). Where the devkit itself is needed (data
-modules, tests), :func:`bevlab.data.nuscenes_records.load_nuscenes` loads ``NuScenes``.
+behaves like ``NuScenes.get`` (a ``KeyError`` for a missing token). The data modules' camera index reads
+only :data:`CAMERA_INDEX_TABLES`. Where the devkit itself is wanted (the tests' independent checks),
+:func:`bevlab.data.nuscenes_records.load_nuscenes` loads ``NuScenes``.
 
 Also here, for the same reason: the devkit's ``category_to_detection_name``, ``LidarPointCloud.from_file``
 and ``Box.bottom_corners`` (vectorised), computing exactly what the devkit computes (tested against it).
@@ -15,6 +16,7 @@ and ``Box.bottom_corners`` (vectorised), computing exactly what the devkit compu
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -35,6 +37,11 @@ TABLE_NAMES: tuple[str, ...] = (
     "map",
 )
 """The tables ``NuScenes`` loads (a missing one is an error there and here)."""
+
+CAMERA_INDEX_TABLES: tuple[str, ...] = ("sensor", "calibrated_sensor", "ego_pose", "log", "scene", "sample",
+                                        "sample_data")  # fmt: skip
+"""The tables a camera-keyframe index reads (the data modules' ``setup``): not the 1.2 M annotations of
+v1.0-trainval nor the instances, categories and maps they need."""
 
 DETECTION_NAMES: dict[str, str] = {
     "movable_object.barrier": "barrier",
@@ -64,14 +71,24 @@ class NuScenesTables:
     """The tables of ``<dataroot>/<version>/`` with nuscenes-devkit's indexes (see the module docstring).
 
     Attributes named after the tables hold their records (lists of dicts), like ``NuScenes``.
+
+    Args:
+        dataroot: the folder holding ``<version>/`` (and the sensor files).
+        version: the table folder, e.g. ``v1.0-trainval``.
+        tables: the tables to load (default all 13, as ``NuScenes``; :data:`CAMERA_INDEX_TABLES` for a
+            camera-keyframe index). The reverse index covers what they hold: ``sample['anns']`` and
+            ``sample_annotation['category_name']`` only with the annotation tables.
     """
 
-    def __init__(self, dataroot: str | Path, version: str) -> None:
+    def __init__(self, dataroot: str | Path, version: str, tables: Sequence[str] = TABLE_NAMES) -> None:
         self.dataroot = str(dataroot)
         self.version = version
-        self.table_names = list(TABLE_NAMES)
+        unknown = sorted(set(tables) - set(TABLE_NAMES))
+        if unknown:
+            raise ValueError(f"tables: {unknown} are not nuScenes tables (known: {', '.join(TABLE_NAMES)})")
+        self.table_names = [t for t in TABLE_NAMES if t in tables]
         self._token2ind: dict[str, dict[str, int]] = {}
-        for table_name in TABLE_NAMES:
+        for table_name in self.table_names:
             setattr(self, table_name, self._load_table(table_name))
         self._make_reverse_index()
 
@@ -86,10 +103,12 @@ class NuScenesTables:
         return table
 
     def _make_reverse_index(self) -> None:
-        """``NuScenes.__make_reverse_index__`` (without the map records' masks)."""
-        for record in self.sample_annotation:
-            inst = self.get("instance", record["instance_token"])
-            record["category_name"] = self.get("category", inst["category_token"])["name"]
+        """``NuScenes.__make_reverse_index__`` (without the map records' masks), for the tables loaded."""
+        annotations = {"sample_annotation", "instance", "category"} <= set(self.table_names)
+        if annotations:
+            for record in self.sample_annotation:
+                inst = self.get("instance", record["instance_token"])
+                record["category_name"] = self.get("category", inst["category_token"])["name"]
         for record in self.sample_data:
             sensor = self.get(
                 "sensor", self.get("calibrated_sensor", record["calibrated_sensor_token"])["sensor_token"]
@@ -102,8 +121,9 @@ class NuScenesTables:
         for record in self.sample_data:
             if record["is_key_frame"]:
                 self.get("sample", record["sample_token"])["data"][record["channel"]] = record["token"]
-        for record in self.sample_annotation:
-            self.get("sample", record["sample_token"])["anns"].append(record["token"])
+        if annotations:
+            for record in self.sample_annotation:
+                self.get("sample", record["sample_token"])["anns"].append(record["token"])
 
     def get(self, table_name: str, token: str) -> dict:
         """The record of ``token`` in ``table_name`` (``KeyError`` when there is none)."""
@@ -149,6 +169,7 @@ def box_bottom_corners(records: list[dict]) -> np.ndarray:
 
 
 __all__ = [
+    "CAMERA_INDEX_TABLES",
     "DETECTION_NAMES",
     "NuScenesTables",
     "TABLE_NAMES",

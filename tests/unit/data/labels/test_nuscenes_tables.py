@@ -8,6 +8,7 @@ import shapely
 
 from bevlab.data.labels.maps import load_map_polygons
 from bevlab.data.labels.nuscenes_tables import (
+    CAMERA_INDEX_TABLES,
     TABLE_NAMES,
     box_bottom_corners,
     category_to_detection_name,
@@ -59,6 +60,34 @@ def test_records_and_reverse_index_are_the_devkits(dataroot):
     assert ours.get("sample", sample["token"]) == sample and sample["data"] and sample["anns"]
     with pytest.raises(KeyError):
         ours.get("sample", "no such token")
+
+
+def test_the_camera_index_tables_give_the_devkits_camera_index(dataroot, tmp_path):
+    """What ``NuScenesDataModule.setup`` reads (7 tables, no annotations) indexes the same keyframes, files,
+    intrinsics and poses as the devkit's ``NuScenes``."""
+    from bevlab.data.nuscenes import index_scenes
+
+    devkit = load_nuscenes(dataroot, "v1.0-mini")
+    ours = load_tables(dataroot, "v1.0-mini", CAMERA_INDEX_TABLES)
+    assert ours.table_names == [t for t in TABLE_NAMES if t in CAMERA_INDEX_TABLES]
+    assert not hasattr(ours, "sample_annotation") and all(s["anns"] == [] for s in ours.sample)
+    assert [s["data"] for s in ours.sample] == [s["data"] for s in devkit.sample]
+    scenes = [s["name"] for s in devkit.scene]
+    expected, got = index_scenes(devkit, "CAM_FRONT", scenes), index_scenes(ours, "CAM_FRONT", scenes)
+    assert list(got) == scenes and [len(v) for v in got.values()] == [3, 2]
+    for name in scenes:
+        for a, b in zip(expected[name], got[name], strict=True):
+            assert (a.token, a.image, a.image_hw) == (b.token, b.image, b.image_hw)
+            np.testing.assert_array_equal(a.intrinsics, b.intrinsics)
+            np.testing.assert_array_equal(a.world_from_cam, b.world_from_cam)
+    with pytest.raises(ValueError, match="not nuScenes tables"):
+        load_tables(dataroot, "v1.0-mini", ["sample", "samples"])
+    # the annotation table is not needed: a dataroot without it still indexes
+    partial = tmp_path / "partial"
+    (partial / "v1.0-mini").mkdir(parents=True)
+    for table in CAMERA_INDEX_TABLES:
+        (partial / "v1.0-mini" / f"{table}.json").symlink_to(dataroot / "v1.0-mini" / f"{table}.json")
+    assert len(load_tables(partial, "v1.0-mini", CAMERA_INDEX_TABLES).sample) == 5
 
 
 def test_boxes_sweeps_and_classes_are_the_devkits(dataroot):

@@ -118,7 +118,7 @@ def test_prepare_and_the_data_module_work_on_it(scale_root, tmp_path, monkeypatc
         raise AssertionError("the tables were loaded again")
 
     with monkeypatch.context() as patch:
-        patch.setattr(nuscenes_labels, "load_nuscenes", no_tables)
+        patch.setattr(nuscenes_labels, "load_tables", no_tables)
         again = NuScenesDataModule(
             dataroot=str(root), version=VERSION, labels=str(labels), image_size=(32, 56)
         )
@@ -132,7 +132,7 @@ def test_prepare_and_the_data_module_work_on_it(scale_root, tmp_path, monkeypatc
     stat = sample_json.stat()
     os.utime(sample_json, ns=(stat.st_atime_ns, stat.st_mtime_ns + 1_000_000_000))
     with monkeypatch.context() as patch:
-        patch.setattr(nuscenes_labels, "load_nuscenes", no_tables)
+        patch.setattr(nuscenes_labels, "load_tables", no_tables)
         changed = NuScenesDataModule(dataroot=str(root), version=VERSION, labels=str(labels))
         with pytest.raises(AssertionError, match="loaded again"):
             changed.setup("fit")
