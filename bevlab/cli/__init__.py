@@ -12,12 +12,14 @@ mistake) ends the command with one line ``bevlab: error: ...`` on stderr and exi
 
 from __future__ import annotations
 
+import contextlib
+import gc
 import importlib
 import logging
 import os
 import sys
 import traceback
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 
 LIGHTNING_COMMANDS: dict[str, str] = {
     "fit": "train a model, validating on the val split (e.g. bevlab fit --config configs/quickstart.yaml)",
@@ -145,23 +147,51 @@ def _debug_traceback(err: BaseException) -> None:
         traceback.print_exception(err, file=sys.stderr)
 
 
+@contextlib.contextmanager
+def _imports_without_collections(enabled: bool = True) -> Iterator[None]:
+    """Pause the cyclic garbage collector while the block imports, then freeze what it imported.
+
+    Importing torch, Lightning and torchmetrics leaves about 750,000 long-lived objects; every full collection
+    scans them all: during the imports, while jsonargparse builds the parsers, and once more at exit. Frozen
+    (:func:`gc.freeze`), they are left out of every later collection: about a third of the CPU time of
+    ``bevlab fit --help`` (benchmarks/startup.py), and fork-started data-loader workers share those pages
+    with the parent instead of copying them. The cyclic garbage the imports leave (about 13,000 objects,
+    8 MB) stays allocated. A no-op when ``enabled`` is false or the collector is already off.
+
+    Args:
+        enabled: pause and freeze; false for in-process calls of :func:`main`, whose caller's objects are
+            left alone.
+    """
+    if not enabled or not gc.isenabled():
+        yield
+        return
+    gc.disable()
+    try:
+        yield
+    finally:
+        gc.freeze()
+        gc.enable()
+
+
 def _dispatch(args: list[str], in_process: bool) -> int:
     command = args[0]
     if command in COMMANDS:
-        if command in PLUGIN_COMMANDS:
-            from bevlab.plugins import load_plugins
+        with _imports_without_collections(enabled=not in_process and command in PLUGIN_COMMANDS):
+            if command in PLUGIN_COMMANDS:
+                from bevlab.plugins import load_plugins
 
-            load_plugins()
-        module = importlib.import_module(COMMANDS[command][0])
+                load_plugins()
+            module = importlib.import_module(COMMANDS[command][0])
         return int(module.main(args[1:]) or 0)
     if command in LIGHTNING_COMMANDS or command.startswith("-"):
         from bevlab.cli.parsing import check_config_files
         from bevlab.plugins import load_builtins, load_plugins
 
         check_config_files(args)  # before seconds of imports: a typo in a file costs one line at once
-        load_plugins()
-        load_builtins()
-        from bevlab.cli.lightning import run_lightning_cli
+        with _imports_without_collections(enabled=not in_process):
+            load_plugins()
+            load_builtins()
+            from bevlab.cli.lightning import run_lightning_cli
 
         # LightningCLI reads sys.argv itself when bevlab runs as a program
         run_lightning_cli(args if in_process else None)

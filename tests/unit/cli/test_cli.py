@@ -67,3 +67,38 @@ def test_help_of_commands_that_need_no_model_imports_neither_torch_nor_plugins(t
     env = {k: v for k, v in __import__("os").environ.items() if k != "BEVLAB_NO_PLUGINS"}
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, cwd=tmp_path)
     assert run.returncode == 0, run.stderr[-2000:]
+
+
+def test_fit_help_imports_no_dataset_devkit_and_freezes_the_imports(tmp_path):
+    """``bevlab fit --help`` (as a program) builds the parsers from the classes alone: the datasets' devkits
+    (nuscenes-devkit, av2), kornia (colour jitter, homographies) and the table libraries are imported only
+    where data is read or augmented; the imported objects are frozen out of the garbage collector, which runs
+    again afterwards (benchmarks/startup.py times the command)."""
+    code = (
+        "import contextlib, gc, io, sys\n"
+        "from bevlab.cli import main\n"
+        "sys.argv = ['bevlab', 'fit', '--help']\n"
+        "with contextlib.redirect_stdout(io.StringIO()) as out:\n"
+        "    try:\n"
+        "        main()\n"
+        "    except SystemExit as e:\n"
+        "        assert e.code == 0, e.code\n"
+        "assert '--trainer.max_epochs' in out.getvalue() and 'NuScenesDataModule' in out.getvalue()\n"
+        "heavy = ('nuscenes', 'av2', 'kornia', 'pandas', 'pyarrow', 'polars', 'sklearn', 'tensorboard')\n"
+        "assert not [m for m in heavy if m in sys.modules], [m for m in heavy if m in sys.modules]\n"
+        "assert gc.isenabled() and gc.get_freeze_count() > 0, (gc.isenabled(), gc.get_freeze_count())\n"
+    )
+    env = {k: v for k, v in __import__("os").environ.items() if k != "BEVLAB_NO_PLUGINS"}
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, cwd=tmp_path)
+    assert run.returncode == 0, run.stderr[-2000:]
+
+
+def test_in_process_calls_leave_the_garbage_collector_alone(capsys):
+    import gc
+
+    frozen = gc.get_freeze_count()
+    try:
+        main(["fit", "--help"])
+    except SystemExit as e:
+        assert e.code == 0
+    assert gc.isenabled() and gc.get_freeze_count() == frozen
