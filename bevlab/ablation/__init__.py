@@ -1,5 +1,7 @@
-"""Ablation grids (``bevlab ablate``): train every row of a grid with several seeds as subprocesses, test each
-run with its saved config and best checkpoint, sweep evaluation-time options, and write the paper's tables.
+"""Ablation grids (``bevlab ablate``): train, test and sweep every row of a grid; write the paper's tables.
+
+Every row is trained with several seeds as subprocesses; each run is tested with its saved config and best
+checkpoint, evaluation-time options are swept, and the tables are written.
 
 - :mod:`bevlab.ablation.grid` — the grid file (rows or axes, seeds, setup commands, sweeps, table columns);
 - :mod:`bevlab.ablation.plan` — runs, their folders and their exact ``bevlab fit`` / ``bevlab test`` commands;

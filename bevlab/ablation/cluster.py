@@ -62,6 +62,7 @@ class ClusterOptions:
     """Further sbatch options without the dashes, e.g. ``{"account": "p1", "qos": "high", "mem": "64G"}``."""
 
     def __post_init__(self) -> None:
+        """Refuse an unknown cluster, a negative GPU count and a time limit under a minute."""
         if self.cluster not in CLUSTERS:
             raise GridRunError(f"--cluster must be one of {', '.join(CLUSTERS)}, got {self.cluster!r}")
         if self.gpus_per_run < 0:
@@ -71,9 +72,11 @@ class ClusterOptions:
 
     @property
     def cpus(self) -> int:
+        """CPU cores of each run's job: ``cpus_per_run``, or 8 per GPU and at least 8."""
         return self.cpus_per_run or max(8, 8 * self.gpus_per_run)
 
     def describe(self) -> str:
+        """One line for the log and ``jobs.json``: where the jobs go and what each one gets."""
         where = f"SLURM partition {self.partition}" if self.partition else f"submitit {self.cluster}"
         gpus, cpus, minutes = self.gpus_per_run, self.cpus, self.timeout_min
         return f"{where}: one job per run, {gpus} GPU(s), {cpus} CPUs, {minutes} min"
@@ -81,10 +84,14 @@ class ClusterOptions:
 
 # --------------------------------------------------------------------------------------------- the jobs
 def job_slot(cpus: int) -> Slot:
-    """The slot of a job: the GPUs SLURM gave it (its ``CUDA_VISIBLE_DEVICES``, untouched), its CPUs, and
-    ``SLURM_JOB_NAME=interactive`` for the runs' subprocesses, so that Lightning launches a run's DDP
-    processes itself instead of waiting for ``srun`` tasks the job does not have (Lightning's documented
-    switch).
+    """The slot of a job: the GPUs SLURM gave it, its CPUs, and the environment of the runs' subprocesses.
+
+    The GPUs are the job's ``CUDA_VISIBLE_DEVICES``, untouched. ``SLURM_JOB_NAME=interactive`` makes
+    Lightning launch a run's DDP processes itself instead of waiting for ``srun`` tasks the job does not have
+    (Lightning's documented switch).
+
+    Args:
+        cpus: the job's CPU cores when SLURM does not say (``SLURM_CPUS_PER_TASK``).
     """
     threads = int(os.environ.get("SLURM_CPUS_PER_TASK", "0")) or cpus
     job = os.environ.get("SLURM_JOB_ID") or os.environ.get("SUBMITIT_LOCAL_JOB_ID") or "?"
@@ -93,26 +100,43 @@ def job_slot(cpus: int) -> Slot:
 
 
 class _Requeued:
-    """submitit requeues a job that times out or is preempted when its callable has ``checkpoint``: the same
-    call again (the run continues from what its files say).
+    """A job callable that submitit requeues, the same call again, when it times out or is preempted.
+
+    submitit requeues a callable that has ``checkpoint``; the run continues from what its files say.
     """
 
     def checkpoint(self, *args: Any, **kwargs: Any):
+        """The same call again, for submitit to requeue.
+
+        Args:
+            *args: the call's positional arguments.
+            **kwargs: the call's keyword arguments.
+        """
         from submitit.helpers import DelayedSubmission
 
         return DelayedSubmission(self, *args, **kwargs)
 
 
 class RunJob(_Requeued):
-    """A run's job: fit and every evaluation (:meth:`Runner.run_one`, continuing from ``last.ckpt`` when the
-    job was requeued). Returns the run's status.
+    """A run's job: fit and every evaluation; calling it returns the run's status.
+
+    It runs :meth:`Runner.run_one`, continuing from ``last.ckpt`` when the job was requeued.
     """
 
     def __init__(self, run: Run, launcher: Sequence[str], test_launcher: Sequence[str], cpus: int) -> None:
+        """Remember what the job runs.
+
+        Args:
+            run: the run.
+            launcher: the Python command that runs its ``-m bevlab fit`` (``python``, a ``torchrun`` line).
+            test_launcher: the Python command that runs its ``-m bevlab test`` evaluations.
+            cpus: the job's CPU cores when SLURM does not say.
+        """
         self.run, self.cpus = run, cpus
         self.launcher, self.test_launcher = list(launcher), list(test_launcher)
 
     def __call__(self) -> dict:
+        """Fit and evaluate the run in this job's slot; returns its status (``run.json``'s content)."""
         _log_to_stderr()
         slot = job_slot(self.cpus)
         runner = Runner([slot], self.launcher, self.test_launcher, resume=True)
@@ -123,9 +147,16 @@ class SetupJob(_Requeued):
     """The grid's setup commands (resumable, so a requeued job continues them); marks ``OUT/setup.done``."""
 
     def __init__(self, grid: Grid, out: Path) -> None:
+        """Remember the grid and its output folder.
+
+        Args:
+            grid: the grid whose ``setup`` commands run.
+            out: the grid's output folder (``setup.done`` is written there).
+        """
         self.grid, self.out = grid, Path(out)
 
     def __call__(self) -> str:
+        """Run the setup commands and write ``OUT/setup.done``; returns ``"done"``."""
         from bevlab.ablation.run_grid import run_setup
 
         _log_to_stderr()
@@ -145,6 +176,15 @@ class SubmititBackend:
     """Submits setup and run jobs, and tells whether a recorded job is still queued or running."""
 
     def __init__(self, out: Path, options: ClusterOptions) -> None:
+        """Check that submitit is installed; the jobs' files go to ``OUT/jobs/<job id>``.
+
+        Args:
+            out: the grid's output folder.
+            options: how each job is submitted.
+
+        Raises:
+            GridRunError: submitit is not installed.
+        """
         try:
             import submitit
             import submitit.local.local
@@ -174,6 +214,7 @@ class SubmititBackend:
         return executor
 
     def submit_setup(self, grid: Grid) -> str:
+        """Submit the grid's setup commands as one CPU job; returns its job id."""
         job = self._executor(f"{grid.path.stem}-setup", 0, self.options.cpus).submit(SetupJob(grid, self.out))
         return str(job.job_id)
 
@@ -206,8 +247,9 @@ class SubmititBackend:
         return [str(j.job_id) for j in jobs]
 
     def active(self, job_id: str) -> bool:
-        """Whether the job is queued, running or requeued (an unknown SLURM job counts as active: it may not
-        have reached the accounting yet).
+        """Whether the job is queued, running or requeued.
+
+        An unknown SLURM job counts as active: it may not have reached the accounting yet.
         """
         if self.options.cluster == "slurm":
             return not self.submitit.SlurmJob(self.folder, job_id).watcher.is_done(job_id, mode="force")
@@ -246,8 +288,19 @@ def submit_grid(
     test_launcher: Sequence[str],
     resume: bool,
 ) -> tuple[list[Run], list[Run]]:
-    """Submit what is left of the grid; returns ``(submitted, still active)`` runs. ``OUT/jobs.json`` records
-    every run's last job.
+    """Submit what is left of the grid; ``OUT/jobs.json`` records every run's last job.
+
+    Args:
+        grid: the grid.
+        out: its output folder.
+        runs: the grid's runs; those done, and those whose recorded job is still active, are not submitted.
+        options: how each job is submitted.
+        launcher: the Python command that runs each ``-m bevlab fit`` (e.g. ``python``, a ``torchrun`` line).
+        test_launcher: the Python command that runs each ``-m bevlab test`` evaluation.
+        resume: continue the record of ``OUT/jobs.json`` (otherwise it starts anew).
+
+    Returns:
+        ``(submitted, still active)`` runs.
     """
     backend = SubmititBackend(out, options)
     record = _read_jobs(out) if resume else {}

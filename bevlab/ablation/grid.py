@@ -86,12 +86,16 @@ class Row:
 
 @dataclass(frozen=True)
 class SweepPoint:
+    """One point of a sweep: its value on the sweep's axis and the options that test it."""
+
     x: float
+    """The point's value on the axis (the x of sweeps.png)."""
     config: dict
     """The fragment given to ``bevlab test`` (on top of the run's saved config)."""
 
     @property
     def slug(self) -> str:
+        """The point's folder name (its value, e.g. ``0.5``)."""
         return slug(f"{self.x:g}")
 
 
@@ -106,18 +110,25 @@ class Sweep:
     """Names of the rows it applies to (None: all)."""
 
     def applies_to(self, row: Row) -> bool:
+        """Whether the runs of ``row`` are tested at this sweep's points."""
         return self.rows is None or row.name in self.rows
 
 
 @dataclass(frozen=True)
 class Grid:
+    """An ablation grid file (:func:`load_grid`): its rows, seeds, setup, test options, sweeps and table."""
+
     path: Path
+    """The grid file (relative paths in it are relative to its folder)."""
     title: str
     base: tuple[Path, ...]
+    """The config files every run starts from, in order."""
     rows: tuple[Row, ...]
     seeds: tuple[int, ...] = (0,)
     setup: tuple[tuple[str, ...], ...] = ()
+    """bevlab commands run once before any run: argument lists after ``bevlab`` (``[synth, --out, D]``)."""
     test: dict = field(default_factory=dict)
+    """A config fragment applied to every evaluation (on top of the run's saved config)."""
     sweeps: tuple[Sweep, ...] = ()
     columns: tuple[str, ...] = COMPONENTS
     """The headers of results.md's component columns, in order."""
@@ -129,6 +140,7 @@ class Grid:
     """The orderings the grid's paper claims (:mod:`bevlab.ablation.orderings`)."""
 
     def row(self, name: str) -> Row:
+        """The row called ``name``; a :class:`GridError` naming the rows when there is none."""
         for r in self.rows:
             if r.name == name:
                 return r
@@ -286,9 +298,11 @@ class _Context:
         return tuple(rows)
 
     def columns(self, table: Any) -> tuple[tuple[str, ...], dict[str, str]]:
-        """``table: {columns: [...]}``: named columns (:data:`NAMED_COLUMNS`), dotted options of the runs'
-        saved config (``model.init_args.aggregator``; ``init_args`` may be left out) shown under their own
-        name, or ``{header: option}``. Returns the headers and the option of each option column.
+        """The columns of ``table: {columns: [...]}``: their headers and the option each option column shows.
+
+        A column is a named one (:data:`NAMED_COLUMNS`), a dotted option of the runs' saved config
+        (``model.init_args.aggregator``; ``init_args`` may be left out) shown under its own name, or
+        ``{header: option}``.
         """
         if not isinstance(table, dict) or set(table) - {"columns"}:
             raise self.error(f"table must be {{columns: [...]}}, got {table!r}")

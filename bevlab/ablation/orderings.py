@@ -1,5 +1,6 @@
-"""Claimed orderings of a grid and their verdicts: paired differences over seeds (docs/ablation.md,
-"Orderings").
+"""Claimed orderings of a grid and their verdicts: paired differences over seeds.
+
+See docs/ablation.md, "Orderings".
 
 A grid may list the orderings its paper claims::
 
@@ -49,6 +50,8 @@ class Claim:
 
 @dataclass(frozen=True)
 class PairResult:
+    """One pair (better, worse) of a claim: the metric's paired differences over the common seeds."""
+
     better: str
     worse: str
     differences: tuple[float, ...]
@@ -57,14 +60,17 @@ class PairResult:
 
     @property
     def mean(self) -> float | None:
+        """The mean difference (better - worse), in IoU fractions; None without a common seed."""
         return statistics.fmean(self.differences) if self.differences else None
 
     @property
     def std(self) -> float | None:
+        """The sample standard deviation of the differences; None with fewer than 2 common seeds."""
         return statistics.stdev(self.differences) if len(self.differences) > 1 else None
 
     @property
     def verdict(self) -> str:
+        """``holds``, ``reversed`` or ``not resolved``: the 95 % t interval of the mean against 0."""
         n = len(self.differences)
         if n < 2:
             return "not resolved"
@@ -78,11 +84,14 @@ class PairResult:
 
 @dataclass(frozen=True)
 class ClaimResult:
+    """A claim and the result of each of its pairs (one per ``worse`` side)."""
+
     claim: Claim
     pairs: tuple[PairResult, ...]
 
     @property
     def verdict(self) -> str:
+        """``holds`` when every pair holds, ``reversed`` when any pair is, else ``not resolved``."""
         verdicts = [p.verdict for p in self.pairs]
         if verdicts and all(v == "holds" for v in verdicts):
             return "holds"
@@ -176,8 +185,9 @@ def _points(value: float | None) -> str:
 
 
 def orderings_table(results: Sequence[ClaimResult]) -> str:
-    """A markdown table: claim, pair, metric, paired difference (points, mean ± std over seeds), seeds,
-    verdict.
+    """A markdown table of the claims' verdicts, one line per pair.
+
+    Columns: claim, pair, metric, paired difference (points, mean ± std over seeds), seeds, verdict.
     """
     lines = [
         "| claim | pair | metric | difference [points] | seeds | verdict |",

@@ -62,30 +62,38 @@ class Run:
 
     @property
     def name(self) -> str:
+        """How logs and the report name the run: ``<row> / seed <seed>``."""
         return f"{self.row.name} / seed {self.seed}"
 
     @property
     def status_file(self) -> Path:
+        """``run.json``: the run's fit and evaluations (status, commands, checkpoint, results)."""
         return self.dir / "run.json"
 
     @property
     def own_overlay(self) -> Path:
+        """``run.yaml``: the runner's overlay (:meth:`own_overlay_config`), the last config of the fit."""
         return self.dir / "run.yaml"
 
     @property
     def saved_config(self) -> Path:
+        """``config.yaml``: the config ``bevlab fit`` saved, which every evaluation starts from."""
         return self.dir / "config.yaml"
 
     @property
     def fit_log(self) -> Path:
+        """``fit.log``: the output of the run's ``bevlab fit``."""
         return self.dir / "fit.log"
 
     def eval_dir(self, evaluation: Evaluation) -> Path:
+        """``eval/<name>``: the folder of one evaluation (its log, overlay and ``results.json``)."""
         return self.dir / "eval" / evaluation.name
 
     def own_overlay_config(self) -> dict:
-        """The runner's overlay: the seed, a TensorBoard logger writing into the run folder (so config.yaml
-        and checkpoints/ land there), no progress bar (the logs are files).
+        """The runner's overlay: the seed, a logger writing into the run folder, and no progress bar.
+
+        The TensorBoard logger's folder is the run folder, so that config.yaml and checkpoints/ land there;
+        there is no progress bar because the logs are files.
         """
         root = str(self.dir.resolve())
         return {
@@ -118,6 +126,7 @@ class Run:
         return h.hexdigest()[:16]
 
     def write_overlays(self) -> None:
+        """Write the row's inline overlays and the runner's overlay (``run.yaml``) into the run folder."""
         self.dir.mkdir(parents=True, exist_ok=True)
         for path, content in self.inline.items():
             path.write_text(yaml.safe_dump(content, sort_keys=False))
@@ -125,8 +134,14 @@ class Run:
 
     # commands
     def fit_command(self, launcher: Sequence[str], resume_from: Path | None = None) -> list[str]:
-        """``bevlab fit`` with the run's configs, plus the :class:`~bevlab.ablation.HeldOutSelection`
-        callback (appended to the configs' callbacks), which refuses to select on data the test reports.
+        """The ``bevlab fit`` command of the run: its configs and the held-out selection check.
+
+        The :class:`~bevlab.ablation.HeldOutSelection` callback is appended to the configs' callbacks; it
+        refuses to select a checkpoint on data the test reports.
+
+        Args:
+            launcher: the Python command that runs ``-m bevlab fit`` (e.g. ``python``, a ``torchrun`` line).
+            resume_from: a checkpoint to continue from (``--ckpt_path``), or None.
         """
         cmd = [*launcher, "-m", "bevlab", "fit"]
         for path in (*self.configs, self.own_overlay):
@@ -138,9 +153,15 @@ class Run:
         return cmd
 
     def test_command(self, evaluation: Evaluation, checkpoint: Path, launcher: Sequence[str]) -> list[str]:
-        """``bevlab test`` with the run's saved config and checkpoint, single-process (exact numbers), results
-        to ``eval/<name>/results.json``, no logger (the saved config.yaml of the test goes to the eval
-        folder).
+        """The ``bevlab test`` command of one evaluation, with the run's saved config and ``checkpoint``.
+
+        It runs single-process (exact numbers), writes the results to ``eval/<name>/results.json`` and has no
+        logger (the saved config.yaml of the test goes to the eval folder).
+
+        Args:
+            evaluation: the evaluation (its config fragment is given as a further ``--config``).
+            checkpoint: the checkpoint to test.
+            launcher: the Python command that runs ``-m bevlab test``.
         """
         folder = self.eval_dir(evaluation).resolve()
         cmd = [*launcher, "-m", "bevlab", "test", "--config", str(self.saved_config.resolve())]
@@ -219,13 +240,19 @@ def evaluations(grid: Grid, row: Row) -> list[Evaluation]:
 
 
 def changes_nothing(saved_config: dict, fragment: dict) -> bool:
-    """Whether ``fragment`` sets only values the saved config already has (then that evaluation equals the
-    main test and is not run again).
+    """Whether ``fragment`` sets only values the saved config already has.
+
+    Such an evaluation equals the main test and is not run again.
     """
     return deep_merge(saved_config, fragment) == saved_config
 
 
 def read_status(run: Run) -> dict[str, Any]:
+    """The content of the run's ``run.json`` (empty before its first fit).
+
+    Raises:
+        ValueError: the file is not valid JSON (the message says to remove it).
+    """
     if not run.status_file.is_file():
         return {}
     try:
@@ -235,4 +262,5 @@ def read_status(run: Run) -> dict[str, Any]:
 
 
 def write_status(run: Run, status: dict[str, Any]) -> None:
+    """Write ``status`` to the run's ``run.json`` (atomically: a reader never sees half a file)."""
     atomic_write_json(run.status_file, status, sort_keys=False)

@@ -1,6 +1,8 @@
-"""The grid's results: ``results.csv`` (one row per run), ``sweeps.csv`` (one row per run and sweep point),
-``results.md`` (tables laid out like the paper's, and the verdicts of the claimed orderings),
-``orderings.csv`` and ``sweeps.png`` (IoU against each sweep axis).
+"""The grid's results: CSV files per run and sweep point, the paper's tables, the orderings and a plot.
+
+``results.csv`` (one row per run), ``sweeps.csv`` (one row per run and sweep point), ``results.md`` (tables
+laid out like the paper's, and the verdicts of the claimed orderings), ``orderings.csv`` and ``sweeps.png``
+(IoU against each sweep axis).
 
 What ran is read from each run's SAVED config (``config.yaml`` written by ``bevlab fit``), never from the grid
 file; the numbers are the ``results.json`` files ``bevlab test --results`` wrote (the task's IoU metrics).
@@ -88,8 +90,10 @@ def _short(model: dict, option: str, default: str) -> str:
 
 
 def option_value(config: dict, option: str) -> Any:
-    """The value of a dotted ``option`` of a saved config (``init_args`` may be left out: ``model.aggregator.
-    hidden``); a component as its class name, None when the config does not have it.
+    """The value of a dotted ``option`` of a saved config; None when the config does not have it.
+
+    ``init_args`` may be left out of ``option`` (``model.aggregator.hidden``); a component's value is its
+    class name.
     """
     node: Any = config
     for key in option.split("."):
@@ -108,9 +112,11 @@ COLUMN_KEYS = {"Aggregator": "aggregator", "Image branch": "image_branch", "Deco
 
 
 def components(config: dict) -> dict[str, Any]:
-    """The components of a run from its saved ``config.yaml`` (as a dict): Image, BEV, Temp, Post (bools),
-    Backbone (label), BEV loss (whether a BEV-space loss trains the network: not in the paper's Img rows), the
-    class names of the aggregator, image branch and decoder, and the settings a reader of the table needs.
+    """The components of a run, read from its saved ``config.yaml`` (as a dict), by column header.
+
+    Those are Image, BEV, Temp, Post (bools), Backbone (label), BEV loss (whether a BEV-space loss trains the
+    network: not in the paper's Img rows), the class names of the aggregator, image branch and decoder, and
+    the settings a reader of the table needs.
     """
     model = (config.get("model") or {}).get("init_args") or {}
     data = (config.get("data") or {}).get("init_args") or {}
@@ -223,8 +229,10 @@ def _csv_value(v: Any) -> Any:
 
 # tables
 def mean_columns(records: Sequence[dict]) -> list[str]:
-    """The paper's means for the class setting: 4-Mean and 7-Mean (static), the dataset's class mean for
-    static+object (``14-Mean`` on nuScenes, ``Argoverse-8-Mean``), else the mean over the classes.
+    """The columns of the paper's means for the records' class setting.
+
+    4-Mean and 7-Mean (static), the dataset's class mean for static+object (``14-Mean`` on nuScenes,
+    ``Argoverse-8-Mean``), else the mean over the classes.
     """
     keys = {k for r in records for k in r}
     if "7-Mean" in keys:
@@ -234,6 +242,7 @@ def mean_columns(records: Sequence[dict]) -> list[str]:
 
 
 def primary_metric(records: Sequence[dict]) -> str:
+    """The mean that the sweeps' plot and tables show: the last of :func:`mean_columns`."""
     return mean_columns(records)[-1]
 
 
@@ -263,8 +272,15 @@ def _class_names(records: Sequence[dict]) -> list[str]:
 def component_table(
     records: Sequence[dict], rows: Sequence[str], columns: Sequence[str], setting: str
 ) -> str:
-    """A markdown table: one line per grid row (mean ± std over its seeds), component columns, per-class IoU
-    and the means, in percent; the best value of every column in bold.
+    """A markdown table of IoU [%] per grid row; the best value of every column in bold.
+
+    One line per grid row (mean ± std over its seeds): the component columns, per-class IoU and the means.
+
+    Args:
+        records: the runs' records (:func:`collect`).
+        rows: the grid's row names, in order.
+        columns: the component columns' headers.
+        setting: ``visible`` or ``fov`` (the ``fov/`` metrics).
     """
     prefix = "" if setting == "visible" else "fov/"
     classes = _class_names(records)
@@ -308,6 +324,13 @@ def _cell(value: Any) -> str:
 
 
 def sweep_table(sweep_records: Sequence[dict], sweep: str, metric: str) -> str:
+    """A markdown table of one sweep: ``metric`` (mean ± std over seeds) per row and point.
+
+    Args:
+        sweep_records: the records of every run and sweep point (:func:`collect`).
+        sweep: the sweep's name.
+        metric: the record key shown, e.g. ``7-Mean``.
+    """
     recs = [r for r in sweep_records if r["sweep"] == sweep]
     xs = sorted({r["x"] for r in recs})
     rows = list(dict.fromkeys(r["row"] for r in recs))
@@ -327,8 +350,16 @@ def sweep_table(sweep_records: Sequence[dict], sweep: str, metric: str) -> str:
 
 
 def plot_sweeps(path: Path, grid: Grid, sweep_records: Sequence[dict], metric: str) -> Path | None:
-    """One panel per sweep: ``metric`` (percent) against the sweep's x, a line per row, std over seeds as
-    error bars (the paper's Fig. "ablation").
+    """Plot one panel per sweep: ``metric`` (percent) against the sweep's x, a line per row.
+
+    Error bars are the std over seeds (the paper's Fig. "ablation"). Returns ``path``, or None when no sweep
+    point finished.
+
+    Args:
+        path: the PNG file.
+        grid: the grid (its sweeps' labels).
+        sweep_records: the records of every run and sweep point (:func:`collect`).
+        metric: the record key plotted, e.g. ``7-Mean``.
     """
     sweeps = [
         s for s in grid.sweeps if any(r["sweep"] == s.name and r["status"] == "done" for r in sweep_records)
@@ -368,6 +399,19 @@ def write_markdown(
     command: str,
     plot: Path | None,
 ) -> Path:
+    """Write results.md: the tables of the paper's layout, the sweeps, the orderings and the failures.
+
+    Args:
+        path: the file.
+        grid: the grid (title, columns, sweeps, orderings).
+        records: the runs' records (:func:`collect`).
+        sweep_records: the records of every run and sweep point.
+        command: the command that made the grid (shown at the top).
+        plot: the sweeps' PNG to link, or None.
+
+    Returns:
+        ``path``.
+    """
     rows = list(dict.fromkeys(r["row"] for r in records))
     done = [r for r in records if r.get("status") == "done"]
     seeds = sorted({r["seed"] for r in records})
@@ -445,8 +489,16 @@ def write_markdown(
 
 
 def write_report(out: Path, grid: Grid, runs: Sequence[Run], command: str) -> dict[str, Path]:
-    """Collect every run and write results.csv, sweeps.csv (when the grid has sweeps), sweeps.png and
-    results.md into ``out``.
+    """Collect every run and write the grid's result files into ``out``; returns them by file name.
+
+    The files are results.csv, sweeps.csv and sweeps.png (when the grid has sweeps), orderings.csv (when it
+    claims orderings) and results.md.
+
+    Args:
+        out: the grid's output folder.
+        grid: the grid.
+        runs: its runs.
+        command: the command that made the grid (shown in results.md).
     """
     records, sweep_records = collect(runs, grid.column_options)
     files = {"results.csv": write_csv(out / "results.csv", records)}

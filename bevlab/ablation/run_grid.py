@@ -42,15 +42,35 @@ def run_grid(
     progress: bool = True,
     cluster: ClusterOptions | None = None,
 ) -> int:
-    """Run (or with ``dry_run`` print) a grid into ``out``; returns 0 when every run and evaluation finished,
-    1 when some failed (they are recorded in results.md / results.csv), after writing the report.
+    """Run (or with ``dry_run`` print) a grid into ``out``, and write its report.
 
-    With ``cluster`` (the submitit backend, :mod:`bevlab.ablation.cluster`) the runs are submitted as jobs
-    and this returns at once: 0 after submitting; with ``resume`` 0 when every run finished, else
-    :data:`JOBS_PENDING` (jobs are queued or running; ``--resume`` again later).
+    Returns 0 when every run and evaluation finished, 1 when some failed (they are recorded in results.md /
+    results.csv), 130 when interrupted. With ``cluster`` (the submitit backend,
+    :mod:`bevlab.ablation.cluster`) the runs are submitted as jobs and this returns at once: 0 after
+    submitting; with ``resume`` 0 when every run finished, else :data:`JOBS_PENDING` (jobs are queued or
+    running; ``--resume`` again later).
 
-    Raises :class:`GridError` (bad grid file) and :class:`GridRunError` (the folder holds runs and ``resume``
-    is off, a run's configs changed since it was trained, a setup command failed).
+    Args:
+        grid_path: the grid file.
+        out: the output folder (one subfolder per run).
+        parallel: runs at a time (local backend), each on an equal share of the GPUs or CPU cores.
+        resume: continue a grid in ``out``: finished runs are kept, failed ones rerun, interrupted training
+            continues from ``last.ckpt``.
+        seeds: the seeds (None: the grid's).
+        rows: only these rows of the grid, by name (None: all).
+        overlays: further config files applied to every run, after the row's overlays.
+        dry_run: print the runs and their commands; run nothing.
+        launcher: the Python command that runs each ``-m bevlab fit`` (None: this interpreter).
+        test_launcher: the Python command that runs each ``-m bevlab test`` (None: this interpreter).
+        command: the command line shown in the report (None: a ``bevlab ablate`` line of ``grid_path``
+            and ``out``).
+        progress: show a progress display.
+        cluster: submit the runs as jobs with these options (None: local subprocesses).
+
+    Raises:
+        GridError: a bad grid file.
+        GridRunError: the folder holds runs and ``resume`` is off, a run's configs changed since it was
+            trained, or a setup command failed.
     """
     grid = load_grid(grid_path)
     out = Path(out)
@@ -127,8 +147,9 @@ def _submit(
 
 @contextlib.contextmanager
 def _sigterm_as_interrupt():
-    """SIGTERM (kill, SLURM's time limit) stops the grid like Ctrl-C: running subprocesses are terminated and
-    ``--resume`` continues their runs later.
+    """Make SIGTERM (kill, SLURM's time limit) stop the grid like Ctrl-C, inside the block.
+
+    Running subprocesses are terminated and ``--resume`` continues their runs later.
     """
     if threading.current_thread() is not threading.main_thread():
         yield

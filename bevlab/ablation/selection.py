@@ -24,8 +24,9 @@ SELECTION_FILE = "selection.json"
 
 
 class HeldOutSelection(Callback):
-    """At the start of ``fit``: refuse to select checkpoints on data that the test stage reports, and record
-    the selection (``<default_root_dir>/selection.json``).
+    """At the start of ``fit``, refuse to select checkpoints on data that the test stage reports.
+
+    The callback also records the selection in ``<default_root_dir>/selection.json``.
 
     Args:
         selection: ``best`` (ModelCheckpoint's monitored metric picks the checkpoint: the val and test stages
@@ -33,11 +34,23 @@ class HeldOutSelection(Callback):
     """
 
     def __init__(self, selection: Selection = "best") -> None:
+        """Check the selection's name (a :class:`~bevlab.errors.ConfigError` for any but best and last)."""
         if selection not in SELECTIONS:
             raise ConfigError(f"must be one of {SELECTIONS}, got {selection!r}", field="selection")
         self.selection = selection
 
     def setup(self, trainer: L.Trainer, pl_module: L.LightningModule, stage: str) -> None:
+        """For ``fit``: check the selection against the data and write ``selection.json`` (rank 0).
+
+        Args:
+            trainer: the trainer (its checkpoint callbacks, data module and ``default_root_dir``).
+            pl_module: the model.
+            stage: the trainer's stage; only ``fit`` is checked.
+
+        Raises:
+            ConfigError: ``best`` without a monitored ModelCheckpoint, or with a val stage that may share
+                scenes with the test stage (or does not say which scenes it holds).
+        """
         if stage != "fit":
             return
         record = selection_record(trainer, self.selection)

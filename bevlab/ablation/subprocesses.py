@@ -43,8 +43,9 @@ class GridRunError(RuntimeError):
 
 @dataclass(frozen=True)
 class Slot:
-    """What one of the K concurrent runs sees: its GPUs (None: CPU, or what the environment gives, e.g. a
-    cluster job's), its CPU threads and further environment variables.
+    """What one of the K concurrent runs sees: its GPUs, its CPU threads and further environment variables.
+
+    ``gpus`` None means the CPU, or what the environment gives (e.g. a cluster job's GPUs).
     """
 
     index: int
@@ -55,6 +56,11 @@ class Slot:
     env: tuple[tuple[str, str], ...] = ()
 
     def environment(self) -> dict[str, str]:
+        """The environment of a run's subprocesses: this one's, with the slot's threads, GPUs and variables.
+
+        ``OMP_NUM_THREADS`` / ``MKL_NUM_THREADS`` are set to the slot's threads unless the caller set
+        ``OMP_NUM_THREADS``; ``CUDA_VISIBLE_DEVICES`` to its GPUs when it has some.
+        """
         env = dict(os.environ)
         if "OMP_NUM_THREADS" not in os.environ:
             env["OMP_NUM_THREADS"] = env["MKL_NUM_THREADS"] = str(self.threads)
@@ -64,6 +70,7 @@ class Slot:
         return env
 
     def describe(self) -> str:
+        """How logs and ``run.json`` name the slot, e.g. ``slot 0: GPU 0,1, 8 threads``."""
         if self.label is not None:
             return f"{self.label}, {self.threads} threads"
         devices = f"GPU {','.join(self.gpus)}" if self.gpus else "CPU"
@@ -83,8 +90,15 @@ def visible_gpus() -> list[str]:
 
 
 def make_slots(parallel: int, gpus: Sequence[str] | None = None, cores: int | None = None) -> list[Slot]:
-    """``parallel`` slots: an equal share of the visible GPUs each (one per run with one GPU per slot), and of
-    the CPU cores (``OMP_NUM_THREADS``).
+    """``parallel`` slots, each with an equal share of the visible GPUs and of the CPU cores.
+
+    Args:
+        parallel: the number of runs at a time (>= 1).
+        gpus: the GPU ids to share (None: :func:`visible_gpus`); none: CPU slots.
+        cores: the CPU cores to share as ``OMP_NUM_THREADS`` (None: those this process may use).
+
+    Raises:
+        GridRunError: ``parallel`` < 1, or fewer GPUs than slots.
     """
     if parallel < 1:
         raise GridRunError(f"--parallel must be >= 1, got {parallel}")
@@ -100,8 +114,14 @@ def make_slots(parallel: int, gpus: Sequence[str] | None = None, cores: int | No
 
 
 def error_summary(log_file: Path, returncode: int) -> str:
-    """The last error of a subprocess log: a Python exception line, or an argument error (jsonargparse) with
-    its most specific (most indented) detail line; else the log's last lines.
+    """The last error of a subprocess log, for the status and the report.
+
+    That is a Python exception line, or an argument error (jsonargparse) with its most specific (most
+    indented) detail line; else the log's last lines.
+
+    Args:
+        log_file: the subprocess's log.
+        returncode: its exit code (quoted in the summary).
     """
     try:
         lines = [ln.rstrip() for ln in log_file.read_text(errors="replace").splitlines() if ln.strip()]
@@ -125,8 +145,12 @@ def error_summary(log_file: Path, returncode: int) -> str:
 
 
 def best_checkpoint(folder: Path) -> Path:
-    """The best checkpoint ModelCheckpoint recorded (read from ``last.ckpt`` or the newest checkpoint's
-    callback state), else that newest checkpoint itself.
+    """The best checkpoint ModelCheckpoint recorded in ``folder``, else the newest checkpoint itself.
+
+    The best path is read from the callback state of ``last.ckpt`` or of the newest checkpoint.
+
+    Raises:
+        FileNotFoundError: ``folder`` holds no checkpoint.
     """
     import torch
 
@@ -165,6 +189,15 @@ class Runner:
         resume: bool = False,
         on_event: Callable[[Run, str, int], None] | None = None,
     ) -> None:
+        """Set up the runner; nothing runs before :meth:`run_all` or :meth:`run_one`.
+
+        Args:
+            slots: the slots runs take turns on (one run per slot at a time).
+            launcher: the Python command that runs each ``-m bevlab fit`` (e.g. a ``torchrun`` line).
+            test_launcher: the Python command that runs each ``-m bevlab test``.
+            resume: continue an interrupted fit from its ``last.ckpt``.
+            on_event: called with the run, a short text and the steps done so far.
+        """
         self.slots, self.launcher, self.test_launcher = list(slots), list(launcher), list(test_launcher)
         self.resume = resume
         self.on_event = on_event or (lambda run, text, done: None)
@@ -174,6 +207,7 @@ class Runner:
 
     # ------------------------------------------------------------------------------------------- a grid
     def run_all(self, runs: Sequence[Run]) -> None:
+        """Run every run on the next free slot; Ctrl-C stops them all (:meth:`stop`) and is raised again."""
         free: Queue[Slot] = Queue()
         for slot in self.slots:
             free.put(slot)
@@ -198,8 +232,9 @@ class Runner:
                 raise
 
     def stop(self) -> None:
-        """Stop: queued runs do not start, running subprocesses are terminated (their runs stay unfinished
-        and ``--resume`` continues them).
+        """Stop: queued runs do not start, running subprocesses are terminated.
+
+        Their runs stay unfinished, and ``--resume`` continues them.
         """
         self._stop.set()
         with self._lock:
@@ -214,8 +249,9 @@ class Runner:
 
     # -------------------------------------------------------------------------------------------- a run
     def run_safely(self, run: Run, slot: Slot) -> dict:
-        """:meth:`run_one`, with an unexpected error recorded in the run's status instead of raised (one
-        broken run must not stop the grid).
+        """:meth:`run_one`, with an unexpected error recorded in the run's status instead of raised.
+
+        One broken run must not stop the grid.
         """
         try:
             return self.run_one(run, slot)
@@ -228,6 +264,20 @@ class Runner:
             return status
 
     def run_one(self, run: Run, slot: Slot) -> dict:
+        """Fit the run (unless a finished fit's checkpoint exists), then every evaluation not done yet.
+
+        An evaluation whose options change nothing of the main one shares its results.
+
+        Args:
+            run: the run.
+            slot: where its subprocesses run.
+
+        Returns:
+            The run's status, as written to its ``run.json``.
+
+        Raises:
+            GridRunError: the run's folder was made from other configs.
+        """
         status = read_status(run)
         fingerprint = run.fingerprint()
         if status and status.get("fingerprint") != fingerprint:

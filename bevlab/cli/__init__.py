@@ -133,8 +133,11 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def fail(message: str, err: BaseException | None = None) -> int:
-    """Print ``bevlab: error: <message>`` (one line; with ``BEVLAB_DEBUG=1`` after ``err``'s traceback) and
-    return the exit code of user errors.
+    """Print ``bevlab: error: <message>`` on one line and return the exit code of user errors (2).
+
+    Args:
+        message: what went wrong and what to do (whitespace, newlines included, is collapsed).
+        err: the error behind it; with ``BEVLAB_DEBUG=1`` its traceback is printed first.
     """
     if err is not None:
         _debug_traceback(err)

@@ -8,6 +8,7 @@ from bevlab.cli.parsing import CommandParser
 
 
 def build_parser() -> CommandParser:
+    """The parser of ``bevlab ablate``: the grid, the output folder and how the runs are launched."""
     parser = CommandParser(
         prog="bevlab ablate",
         description="Train every row of an ablation grid with several seeds (each run: 'bevlab fit', then "
@@ -98,8 +99,16 @@ def build_parser() -> CommandParser:
 
 
 def cluster_options(cfg):
-    """The submitit backend's options (:class:`~bevlab.ablation.cluster.ClusterOptions`), or None for the
-    local backend.
+    """The submitit backend's options, or None for the local backend.
+
+    Args:
+        cfg: the parsed options of ``bevlab ablate`` (``--backend``, ``--cluster``, ``--slurm-arg`` ...).
+
+    Returns:
+        :class:`~bevlab.ablation.cluster.ClusterOptions` built from the options; None for ``--backend local``.
+
+    Raises:
+        GridRunError: a ``--slurm-arg`` that is not ``KEY=VALUE``.
     """
     if cfg.backend == "local":
         return None
@@ -124,6 +133,7 @@ def cluster_options(cfg):
 
 
 def main(argv: list[str]) -> int:
+    """Run ``bevlab ablate`` on ``argv`` (the arguments after the command name); returns the exit code."""
     cfg = build_parser().parse_args(argv)
     from bevlab.ablation import GridError, GridRunError, run_grid
     from bevlab.cli import fail

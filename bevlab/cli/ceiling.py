@@ -1,10 +1,9 @@
-"""``bevlab ceiling``: the best IoU each family of ablation rows can reach with a data + model setting,
-without training (oracle ceilings, docs/ceiling.md).
+"""``bevlab ceiling``: the best IoU each family of ablation rows can reach, without training.
 
-The configs are those ``bevlab fit`` takes; they are parsed by bevlab's LightningCLI parser with the same data
-links, so class paths, plugins and options work as in training. The data module and the model are built as
-LightningCLI builds them, except the backbone (a stand-in: its weights are never loaded) and the trainer
-(none); the oracles take the model's geometry.
+The oracle ceilings of a data + model setting (docs/ceiling.md). The configs are those ``bevlab fit`` takes;
+they are parsed by bevlab's LightningCLI parser with the same data links, so class paths, plugins and options
+work as in training. The data module and the model are built as LightningCLI builds them, except the backbone
+(a stand-in: its weights are never loaded) and the trainer (none); the oracles take the model's geometry.
 """
 
 from __future__ import annotations
@@ -27,6 +26,7 @@ STAGES = {"val": ("validate", "val_dataloader"), "test": ("test", "test_dataload
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The parser of ``bevlab ceiling``; options it does not know are passed on to the config parser."""
     from bevlab.evaluation import ORACLES
 
     parser = argparse.ArgumentParser(
@@ -76,8 +76,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def load_setting(configs: Sequence[str], overrides: Sequence[str] = (), label_stride: int = 1):
-    """``(task, datamodule)`` built from ``configs`` and ``overrides`` as ``bevlab fit`` builds them, with a
-    stand-in backbone and no trainer; ``label_stride`` (> 0) sets the data's ``image_label_stride``.
+    """``(task, datamodule)`` built as ``bevlab fit`` builds them, with a stand-in backbone and no trainer.
+
+    Args:
+        configs: the ``--config`` files, in order.
+        overrides: further LightningCLI options (``--data.init_args.X V``, ``--model...``).
+        label_stride: the data's ``image_label_stride`` when > 0; the configs' value otherwise.
     """
     from bevlab.cli.lightning import BEVLabCLI, run_lightning_cli
     from bevlab.evaluation.oracle import _NoBackbone
@@ -129,6 +133,7 @@ def _device(name: str) -> torch.device:
 
 
 def main(argv: Sequence[str]) -> int:
+    """Run ``bevlab ceiling`` on ``argv`` (the arguments after the command name); returns the exit code."""
     parser = build_parser()
     cfg, overrides = parser.parse_known_args(list(argv))
     passed_on = ("--data", "--model", "--trainer", "--seed_everything")

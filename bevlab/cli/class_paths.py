@@ -27,6 +27,8 @@ COMMAND_LINE = "the command line"
 
 @dataclass(frozen=True)
 class UnresolvedClass:
+    """A ``class_path`` of the given configs that no installed class answers to, and where it came from."""
+
     option: str
     """Dotted option, e.g. ``model.init_args.aggregator``."""
     value: str
@@ -63,8 +65,15 @@ def _load(path: Path) -> Any:
 
 
 def given_config(args: Sequence[str], cwd: str | Path = ".") -> tuple[dict, dict[tuple[str, ...], str]]:
-    """The configuration that ``args`` (a LightningCLI command line run in ``cwd``) composes, merged in
-    order, and the source of every value (keyed by the option path without ``init_args``).
+    """The configuration that a LightningCLI command line composes, and the source of every value.
+
+    Args:
+        args: the command line (``--config`` files and dotted options, merged in order).
+        cwd: the folder it runs in (config paths are relative to it).
+
+    Returns:
+        The merged configuration, and the source (a config file or :data:`COMMAND_LINE`) of every value,
+        keyed by the option path without ``init_args``.
     """
     cwd = Path(cwd)
     tree: dict = {}
@@ -144,8 +153,9 @@ def _all_subclasses(base: type) -> list[type]:
 
 
 def _component_base(hint: Any, bases: Sequence[type]) -> type | None:
-    """The class a component option is typed with (``X``, ``X | None``, ``Callable[..., X]``), when it is one
-    of ``bases`` or a subclass of one.
+    """The class a component option is typed with, when it is one of ``bases`` or a subclass of one.
+
+    ``hint`` may be ``X``, ``X | None`` or ``Callable[..., X]`` (a factory); None for any other hint.
     """
     if isinstance(hint, type):
         return hint if any(issubclass(hint, b) for b in bases) else None

@@ -1,5 +1,7 @@
-"""``bevlab configs``: the shipped config files (bevlab's and the plugins' overlays), by the names that
-``--config`` takes; print one, or copy them out to edit (see :mod:`bevlab.config_files`).
+"""``bevlab configs``: the shipped config files, by the names that ``--config`` takes.
+
+bevlab's configs and the plugins' overlays: list them, print one, or copy them out to edit (see
+:mod:`bevlab.config_files`).
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ from bevlab.config_files import config_dir, copy_configs, find_config, shipped_c
 
 
 def build_parser() -> ArgumentParser:
+    """The parser of ``bevlab configs`` and its actions (``list``, ``show``, ``copy``)."""
     parser = ArgumentParser(
         prog="bevlab configs",
         description="bevlab's shipped configs and those of the installed plugins. Every --config option "
@@ -38,6 +41,7 @@ def build_parser() -> ArgumentParser:
 
 
 def main(argv: list[str]) -> int:
+    """Run ``bevlab configs`` on ``argv`` (the arguments after the command name); returns the exit code."""
     from bevlab.errors import ConfigError
 
     cfg = build_parser().parse_args(argv)

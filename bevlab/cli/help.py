@@ -8,9 +8,10 @@ from jsonargparse import DefaultHelpFormatter
 
 
 class HelpFormatter(DefaultHelpFormatter):
-    """jsonargparse's help without its ``(default: ...)`` where that misleads: after an on/off flag (the
-    default of ``--no-progress`` is its destination's, ``True``, the opposite of what the flag says) and
-    after a help text that already states the default in words.
+    """The help of jsonargparse without its ``(default: ...)`` where that misleads.
+
+    Left out after an on/off flag (the default of ``--no-progress`` is its destination's, ``True``, the
+    opposite of what the flag says) and after a help text that already states the default in words.
     """
 
     def _get_help_string(self, action: Action) -> str:

@@ -46,15 +46,17 @@ def _plain(value: Any) -> Any:
 
 
 def prepare_once(data: L.LightningDataModule) -> None:
-    """``data.prepare_data()``, once per data module, on the local rank 0 (the process that the trainer would
-    call it on, once per node).
+    """Run ``data.prepare_data()`` once per data module, on the local rank 0 only.
 
-    The model needs statistics of the data (``class_frequencies``) when it is built, before ``trainer.fit``
-    calls ``prepare_data``; so the CLI prepares the data (e.g. generates the built-in synthetic world) as
-    the first use of the data module, and ``setup`` / the statistics only read what exists. Processes of
-    other local ranks read what rank 0 made: the trainer's own DDP launcher starts them only after this
-    process has built the model; under ``torchrun`` or ``srun``, where all start at once, make the data
-    first (docs/data.md).
+    Local rank 0 is the process the trainer would call it on, once per node. The model needs statistics of
+    the data (``class_frequencies``) when it is built, before ``trainer.fit`` calls ``prepare_data``; so the
+    CLI prepares the data (e.g. generates the built-in synthetic world) as the first use of the data module,
+    and ``setup`` / the statistics only read what exists. Processes of other local ranks read what rank 0
+    made: the trainer's own DDP launcher starts them only after this process has built the model; under
+    ``torchrun`` or ``srun``, where all start at once, make the data first (docs/data.md).
+
+    Args:
+        data: the data module the model's statistics are read from.
     """
     if data in _PREPARED:
         return
@@ -83,9 +85,11 @@ COMPONENT_ROOTS: dict[str, type] = {"model": L.LightningModule, "data": BEVDataM
 
 
 class BEVLabArgumentParser(OneLineErrors, LightningArgumentParser):
-    """LightningCLI's parser with one clear message (exit code 2) for a ``class_path`` that no installed
-    package provides or whose short name several packages share, instead of jsonargparse's nested union
-    error; other parse errors are one line too (:class:`~bevlab.cli.parsing.OneLineErrors`).
+    """LightningCLI's parser with one clear message (exit code 2) for a ``class_path`` that does not resolve.
+
+    A class path that no installed package provides, or whose short name several packages share, gets that
+    message instead of jsonargparse's nested union error; other parse errors are one line too
+    (:class:`~bevlab.cli.parsing.OneLineErrors`).
     """
 
     invocation: tuple[list[str], str] | None = None
@@ -93,12 +97,27 @@ class BEVLabArgumentParser(OneLineErrors, LightningArgumentParser):
     files it reads)."""
 
     def parse_args(self, args: Sequence[str] | None = None, *pos: Any, **kwargs: Any):
+        """Parse ``args`` (``None``: ``sys.argv[1:]``), with shipped configs resolved by their names.
+
+        The command line and working directory are kept in :attr:`invocation` for the error messages.
+
+        Args:
+            args: the command line after the program name.
+            *pos: passed on to jsonargparse's ``parse_args``.
+            **kwargs: passed on to jsonargparse's ``parse_args``.
+        """
         # --config NAME: a shipped config by name (bevlab.config_files), unless a file of that name exists
         args = resolve_config_args(sys.argv[1:] if args is None else args)
         self.invocation = (list(args), os.getcwd())
         return super().parse_args(args, *pos, **kwargs)
 
     def error(self, message: str, ex: Exception | None = None):
+        """Exit (code 2) with the unresolved class paths of the command line, or one line of ``message``.
+
+        Args:
+            message: jsonargparse's message.
+            ex: the exception behind it, if any.
+        """
         if self.exit_on_error:
             args, cwd = self.invocation or (sys.argv[1:], os.getcwd())
             unresolved = [u for u in find_unresolved(args, COMPONENT_ROOTS, cwd) if u.value in message]
@@ -110,12 +129,20 @@ class BEVLabArgumentParser(OneLineErrors, LightningArgumentParser):
 
 
 class BEVLabSaveConfig(SaveConfigCallback):
-    """LightningCLI's ``config.yaml`` in the run's folder, but none from ``validate``/``test``/``predict``
-    when the run has no folder of its own (no logger and no ``--trainer.default_root_dir``: it would land
-    in the working directory).
+    """LightningCLI's ``config.yaml`` in the run's folder, but none from a run without a folder of its own.
+
+    ``validate``/``test``/``predict`` without a logger and without ``--trainer.default_root_dir`` write no
+    ``config.yaml``: it would land in the working directory.
     """
 
     def setup(self, trainer: L.Trainer, pl_module: L.LightningModule, stage: str) -> None:
+        """Save the config as Lightning does, unless the stage is not ``fit`` and the run has no folder.
+
+        Args:
+            trainer: the trainer (its loggers and ``default_root_dir`` decide the run's folder).
+            pl_module: the model.
+            stage: ``fit``, ``validate``, ``test`` or ``predict``.
+        """
         from bevlab.callbacks import run_folder
 
         if stage != "fit" and run_folder(trainer) is None:
@@ -153,9 +180,10 @@ class BEVLabCLI(LightningCLI):
     def _prepare_subcommand_parser(
         self, klass: type, subcommand: str, **kwargs: Any
     ) -> LightningArgumentParser:
-        """Lightning's subcommand parser; ``validate``/``test`` default to ``--verbose false``: the console
-        gets one IoU table, bevlab's (``IoUTable``), not also Lightning's list of the same metrics as
-        fractions (``--verbose true`` brings it back).
+        """Lightning's subcommand parser, with ``--verbose false`` as the default of ``validate``/``test``.
+
+        The console gets one IoU table, bevlab's (``IoUTable``), not also Lightning's list of the same
+        metrics as fractions (``--verbose true`` brings it back).
         """
         parser = super()._prepare_subcommand_parser(klass, subcommand, **kwargs)
         if subcommand in ("validate", "test"):
@@ -225,9 +253,10 @@ class BEVLabCLI(LightningCLI):
                 )  # fmt: skip
 
     def _run_subcommand(self, subcommand: str) -> None:
-        """Lightning's subcommand; Ctrl-C (which Lightning turns into ``sys.exit(1)`` after its own line)
-        becomes a :class:`KeyboardInterrupt` whose text says where the last checkpoint is and the command
-        that resumes from it.
+        """Lightning's subcommand, with Ctrl-C as a :class:`KeyboardInterrupt` that says how to resume.
+
+        Lightning turns Ctrl-C into ``sys.exit(1)`` after its own line; the interrupt's text says where the
+        last checkpoint is and the command that resumes from it.
         """
         import signal
 
@@ -242,6 +271,7 @@ class BEVLabCLI(LightningCLI):
             raise KeyboardInterrupt(resume_hint(trainer, subcommand, sys.argv[1:])) from None
 
     def before_fit(self) -> None:
+        """Refuse ``--results`` and a checkpoint that does not fit; give the early-stop notice the command."""
         if self.config["fit"].get("results"):
             raise ConfigError("--results applies to validate and test, not fit")
         self._check_checkpoint()
@@ -253,15 +283,18 @@ class BEVLabCLI(LightningCLI):
                 callback.command = list(invocation[0])  # the notice gives the command that continues
 
     def after_validate(self) -> None:
+        """Write ``--results`` (the val IoU results), when given."""
         self._write_results()
 
     def after_test(self) -> None:
+        """Write ``--results`` (the test IoU results), when given."""
         self._write_results()
 
     def instantiate_classes(self) -> None:
-        """Build the components; a :class:`~bevlab.errors.BEVLabError` raised by one of them (jsonargparse
-        wraps it in its own ``ValueError``) comes out again with the full option name
-        (``data.init_args.X``).
+        """Build the components; a user error of one of them comes out with the full option name.
+
+        jsonargparse wraps a :class:`~bevlab.errors.BEVLabError` raised by a component in its own
+        ``ValueError``; the error is raised again with its field prefixed (``data.init_args.X``).
         """
         try:
             super().instantiate_classes()
@@ -272,9 +305,11 @@ class BEVLabCLI(LightningCLI):
             raise _with_component(found) from None
 
     def _check_checkpoint(self) -> None:
-        """``--ckpt_path``: refuse a file that is not a checkpoint (missing, a folder, truncated, random
-        bytes) and a checkpoint whose class list, grid or network differ from the configured ones, before any
-        data is read (otherwise the run fails later with a traceback deep in torch).
+        """Refuse a ``--ckpt_path`` that is not a checkpoint or does not fit the configured model.
+
+        A missing file, a folder, a truncated file or random bytes, or a checkpoint whose class list, grid or
+        network differ from the configured ones, fail before any data is read (otherwise the run fails later
+        with a traceback deep in torch).
         """
         ckpt = self.config.get(self.subcommand, {}).get("ckpt_path") if self.subcommand else None
         if not ckpt or str(ckpt) in LIGHTNING_CKPT_NAMES:
@@ -282,12 +317,15 @@ class BEVLabCLI(LightningCLI):
         check_checkpoint_layout(Path(str(ckpt)), self.model)
 
     def before_validate(self) -> None:
+        """Refuse a ``--ckpt_path`` that does not fit the model (:meth:`_check_checkpoint`)."""
         self._check_checkpoint()
 
     def before_test(self) -> None:
+        """Refuse a ``--ckpt_path`` that does not fit the model (:meth:`_check_checkpoint`)."""
         self._check_checkpoint()
 
     def before_predict(self) -> None:
+        """Refuse a ``--ckpt_path`` that does not fit the model (:meth:`_check_checkpoint`)."""
         self._check_checkpoint()
 
 
@@ -296,10 +334,16 @@ LIGHTNING_CKPT_NAMES = ("last", "best", "hpc", "registry")
 
 
 def check_checkpoint_layout(ckpt: Path, model: L.LightningModule) -> None:
-    """Raise a :class:`~bevlab.errors.BEVLabError` (option ``--ckpt_path``) when ``ckpt`` is not a readable
-    checkpoint, when its ``class_names`` or ``grid`` hyperparameters differ from ``model``'s (which the CLI
-    linked from the data module), or when its weights do not fit ``model`` (naming the options that
-    differ).
+    """Check that ``ckpt`` is a readable checkpoint of ``model``'s classes, grid and network.
+
+    Args:
+        ckpt: the ``--ckpt_path`` file.
+        model: the configured model (its ``class_names`` and ``grid`` linked from the data module).
+
+    Raises:
+        BEVLabError: (option ``--ckpt_path``) the file is not a readable checkpoint, its ``class_names`` or
+            ``grid`` hyperparameters differ from ``model``'s, or its weights do not fit ``model`` (the
+            message names the options that differ).
     """
     from bevlab.inference.checkpoint import check_weights_fit, read_checkpoint
 
@@ -340,9 +384,10 @@ def _user_error(err: BaseException) -> BEVLabError | None:
 
 
 def _with_component(err: BEVLabError) -> BEVLabError:
-    """``err`` with its field prefixed by the component that raised it (``data.init_args.``, ``model.``) when
-    the field is one of the component's options (a name); a field of a file (``sample_data 'x': width``,
-    ``scenes.scene-1.CAM_FRONT.samples``) is kept.
+    """``err`` with its field prefixed by the component that raised it (``data.init_args.``, ``model.``).
+
+    Only a field that is one of the component's options (a name) is prefixed; a field of a file
+    (``sample_data 'x': width``, ``scenes.scene-1.CAM_FRONT.samples``) is kept.
     """
     if err.field is not None and not err.field.isidentifier():
         return err
@@ -381,8 +426,14 @@ def _numbers_named(tree: Any, keys: Sequence[str], prefix: str = "") -> list[tup
 
 
 def resume_hint(trainer: L.Trainer, subcommand: str, argv: Sequence[str]) -> str:
-    """What an interrupted ``subcommand`` tells the user: for ``fit``, the last checkpoint written and the
-    command line that resumes from it (``argv`` with ``--ckpt_path`` replaced).
+    """What an interrupted ``subcommand`` tells the user.
+
+    For ``fit``: the last checkpoint written and the command line that resumes from it.
+
+    Args:
+        trainer: the interrupted trainer (its epoch, step and checkpoint callbacks).
+        subcommand: ``fit``, ``validate``, ``test`` or ``predict``.
+        argv: the command line after the program name; ``--ckpt_path`` is replaced in the resume command.
     """
     import shlex
 

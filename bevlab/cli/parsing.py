@@ -31,8 +31,9 @@ _NOISE = (
 
 
 def condense(message: str) -> str:
-    """jsonargparse's multi-line parse error as one line: its substance (the key, what was expected, the
-    value given), without the union bookkeeping.
+    """The multi-line parse error of jsonargparse as one line, without the union bookkeeping.
+
+    What is kept is its substance: the key, what was expected, the value given.
     """
     parts = []
     for line in message.splitlines():
@@ -50,13 +51,21 @@ def help_command(parser: ArgumentParser) -> str:
 
 
 class OneLineErrors:
-    """Mixin for jsonargparse parsers: a parse error is one line ``bevlab: error: <message> ('bevlab X --help'
-    lists the options)`` and exit code 2 (with ``BEVLAB_DEBUG=1`` jsonargparse's full message follows).
+    """Mixin for jsonargparse parsers: a parse error is one line and exit code 2.
+
+    The line is ``bevlab: error: <message> ('bevlab X --help' lists the options)``; with ``BEVLAB_DEBUG=1``
+    jsonargparse's full message follows.
     """
 
     exit_on_error: bool
 
     def error(self, message: str, ex: Exception | None = None):
+        """Exit with the one-line message (or raise jsonargparse's error when the parser does not exit).
+
+        Args:
+            message: jsonargparse's message.
+            ex: the exception behind it; a subcommand's parser on it names the command in the line.
+        """
         if not self.exit_on_error:
             return super().error(message, ex)  # type: ignore[misc]  # raises ArgumentError
         from bevlab.cli import EXIT_USER_ERROR, debug_enabled
@@ -70,11 +79,18 @@ class OneLineErrors:
 
 
 class CommandParser(OneLineErrors, ArgumentParser):
-    """The parser of bevlab's own commands (``prepare``, ``synth``, ``viz``, ``ablate``, ``plugins``), with
-    :class:`~bevlab.cli.help.HelpFormatter`'s help (no misleading ``(default: ...)`` after flags).
+    """The parser of bevlab's own commands (``prepare``, ``synth``, ``viz``, ``ablate``, ``plugins``).
+
+    Its help is :class:`~bevlab.cli.help.HelpFormatter`'s (no misleading ``(default: ...)`` after flags).
     """
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
+        """Create the parser: jsonargparse's ``ArgumentParser`` arguments, with bevlab's help formatter.
+
+        Args:
+            *args: passed on to ``ArgumentParser``.
+            **kwargs: passed on to ``ArgumentParser`` (``formatter_class`` defaults to ``HelpFormatter``).
+        """
         from bevlab.cli.help import HelpFormatter
 
         kwargs.setdefault("formatter_class", HelpFormatter)
@@ -90,8 +106,10 @@ COMPONENT_OPTIONS = ("--trainer", "--model", "--data", "--optimizer", "--lr_sche
 
 
 def config_files(args: Sequence[str]) -> list[tuple[str, str]]:
-    """``(option, value)`` of every config file a LightningCLI command line names: each ``--config`` (which
-    must exist), and a component option whose value names a ``.yaml``/``.yml``/``.json`` file.
+    """``(option, value)`` of every config file a LightningCLI command line names.
+
+    Those are each ``--config`` (which must exist) and a component option whose value names a
+    ``.yaml``/``.yml``/``.json`` file.
     """
     found = []
     for i, arg in enumerate(args):
@@ -108,8 +126,16 @@ def config_files(args: Sequence[str]) -> list[tuple[str, str]]:
 
 
 def check_config_file(path: str | Path, option: str = "--config", cwd: str | Path | None = None) -> Any:
-    """The content of a config file, or a :class:`ConfigError` naming the file (and line, column) when it is
-    missing, not a file, not valid YAML, empty or not a mapping of options.
+    """The content of a config file, checked to be a mapping of options.
+
+    Args:
+        path: the file, as given.
+        option: the option that named it (``--config``, ``--trainer`` ...), for the message.
+        cwd: the folder a relative ``path`` is relative to (None: the working directory).
+
+    Raises:
+        ConfigError: naming the file (and line, column) when it is missing, not a file, not valid YAML, empty
+            or not a mapping of options.
     """
     import yaml
 

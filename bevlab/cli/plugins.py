@@ -12,6 +12,7 @@ from bevlab.plugins import DISABLE_ENV, ENTRY_POINT_GROUP, load_plugins, plugins
 
 
 def build_parser() -> CommandParser:
+    """The parser of ``bevlab plugins`` (``--json``)."""
     parser = CommandParser(
         prog="bevlab plugins",
         description=f"List the components of every extension point (built-in and from '{ENTRY_POINT_GROUP}' "
@@ -22,6 +23,7 @@ def build_parser() -> CommandParser:
 
 
 def main(argv: list[str]) -> int:
+    """Run ``bevlab plugins`` on ``argv``: a table per extension point, or JSON; returns the exit code."""
     cfg = build_parser().parse_args(argv)
     table = resolvable_classes()
     plugins = load_plugins()

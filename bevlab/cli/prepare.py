@@ -181,8 +181,9 @@ def build_parser(chosen: str | None = None) -> tuple[ArgumentParser, dict[str, s
 
 
 def main(argv: list[str]) -> int:
-    """Run ``bevlab prepare <dataset>``; errors are :class:`~bevlab.errors.BEVLabError` (printed by
-    :func:`bevlab.cli.main`).
+    """Run ``bevlab prepare <dataset>`` on ``argv``; returns the exit code.
+
+    Errors are :class:`~bevlab.errors.BEVLabError` (printed by :func:`bevlab.cli.main`).
     """
     from bevlab.errors import BEVLabError, ConfigError, writable_folder
 

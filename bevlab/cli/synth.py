@@ -13,6 +13,7 @@ log = logging.getLogger("bevlab")
 
 
 def build_parser() -> CommandParser:
+    """The parser of ``bevlab synth``: preset, output folder, format and the world's sizes."""
     parser = CommandParser(
         prog="bevlab synth",
         description="Generate bevlab's synthetic world (a town with roads, lanes, crossings, walkways, car "
@@ -68,8 +69,9 @@ def build_parser() -> CommandParser:
 
 
 def main(argv: list[str]) -> int:
-    """Run ``bevlab synth``; errors are :class:`~bevlab.errors.BEVLabError` (:func:`bevlab.cli.main` prints
-    them).
+    """Run ``bevlab synth`` on ``argv``; returns the exit code.
+
+    Errors are :class:`~bevlab.errors.BEVLabError` (:func:`bevlab.cli.main` prints them).
     """
     cfg = build_parser().parse_args(argv)
     from bevlab.data.synth import generate

@@ -19,6 +19,7 @@ log = logging.getLogger("bevlab")
 
 
 def build_parser() -> CommandParser:
+    """The parser of ``bevlab viz``: the checkpoint, the scenes and what to draw."""
     parser = CommandParser(
         prog="bevlab viz",
         description="Draw a trained model's BEV predictions for the evaluation split of its data module (or "
@@ -181,8 +182,9 @@ def run(cfg) -> int:
 
 
 def main(argv: list[str]) -> int:
-    """Run ``bevlab viz``; errors are :class:`~bevlab.errors.BEVLabError` (:func:`bevlab.cli.main` prints
-    them).
+    """Run ``bevlab viz`` on ``argv``; returns the exit code.
+
+    Errors are :class:`~bevlab.errors.BEVLabError` (:func:`bevlab.cli.main` prints them).
     """
     cfg = build_parser().parse_args(argv)
     return run(cfg)
