@@ -156,7 +156,7 @@ def _imports_without_collections(enabled: bool = True) -> Iterator[None]:
 
     Importing torch, Lightning and torchmetrics leaves about 750,000 long-lived objects; every full collection
     scans them all: during the imports, while jsonargparse builds the parsers, and once more at exit. Frozen
-    (:func:`gc.freeze`), they are left out of every later collection: about a third of the CPU time of
+    (:func:`gc.freeze`), they are left out of every later collection: about a quarter of the CPU time of
     ``bevlab fit --help`` (benchmarks/startup.py), and fork-started data-loader workers share those pages
     with the parent instead of copying them. The cyclic garbage the imports leave (about 13,000 objects,
     8 MB) stays allocated. A no-op when ``enabled`` is false or the collector is already off.
