@@ -40,16 +40,19 @@ class BEVDataModule(L.LightningDataModule):
         return None
 
     def split_description(self, stage: str) -> str:
-        """What a stage's data is, for tables and results files, e.g. ``test (NuScenesDataModule,
-        split=synthetic: 5 scenes)``.
+        """What a stage's data is, for tables and results files.
+
+        For example ``test (NuScenesDataModule, split=synthetic: 5 scenes)``.
         """
         scenes = self.stage_scenes(stage)
         count = "" if scenes is None else f": {len(scenes)} scene{'s' * (len(scenes) != 1)}"
         return f"{stage} ({type(self).__name__}{count})"
 
     def selection_overlaps_test(self) -> bool | None:
-        """Whether the val stage (checkpoint selection) shares scenes with the test stage (reported figures);
-        None when the data module does not know its scenes.
+        """Whether the val stage (checkpoint selection) shares scenes with the test stage (reported figures).
+
+        Returns:
+            None when the data module does not know its scenes.
         """
         val, test = self.stage_scenes("val"), self.stage_scenes("test")
         if val is None or test is None:

@@ -14,6 +14,8 @@ import torch
 
 
 class Clip(TypedDict, total=False):
+    """A batch of ``b`` clips of ``t`` frames each: the keys below, with their dtypes and shapes."""
+
     images: torch.Tensor
     """float32 ``b t 3 H W``, RGB in [0, 1], resized (not cropped) to the configured size."""
     intrinsics: torch.Tensor

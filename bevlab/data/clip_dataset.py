@@ -61,28 +61,40 @@ class FrameRecord:
 
     @property
     def ground_from_world(self) -> np.ndarray | None:
+        """``(4, 4)`` float64 inverse of ``world_from_ground`` (fixed frame -> the frame's ground frame)."""
         return None if self.world_from_ground is None else np.linalg.inv(self.world_from_ground)
 
 
 class EpochShuffle(Sampler):
-    """Shuffled ``(index, seed)`` pairs that depend only on ``seed`` and the epoch: a run resumed from an
-    end-of-epoch checkpoint sees the same clips, gaps and jitter as an uninterrupted one, with any number of
-    workers.
+    """Shuffled ``(index, seed)`` pairs that depend only on ``seed`` and the epoch.
+
+    A run resumed from an end-of-epoch checkpoint thus sees the same clips, gaps and jitter as an
+    uninterrupted one, with any number of workers.
 
     The epoch is ``epoch_of()`` when it gives one (a data module passes its trainer's ``current_epoch``, which
     also holds when Lightning wraps this sampler for distributed training), else the last ``set_epoch``.
     """
 
     def __init__(self, size: int, seed: int, epoch_of: Callable[[], int | None] | None = None) -> None:
+        """Shuffle ``range(size)``.
+
+        Args:
+            size: the dataset's length.
+            seed: the run's seed (the same on every process).
+            epoch_of: the current epoch, or None where it does not know it (then ``set_epoch``'s counts).
+        """
         self.size, self.seed, self.epoch, self.epoch_of = size, int(seed), 0, epoch_of
 
     def set_epoch(self, epoch: int) -> None:
+        """The epoch to use when ``epoch_of`` gives none (Lightning and DataLoader wrappers call this)."""
         self.epoch = int(epoch)
 
     def __len__(self) -> int:
+        """The dataset's length (every index once per epoch)."""
         return self.size
 
     def __iter__(self):
+        """This epoch's ``(index, seed)`` pairs, in shuffled order; each ``seed`` is in ``[0, 2**62)``."""
         epoch = self.epoch_of() if self.epoch_of is not None else None
         base = (self.seed * 1_000_003 + (self.epoch if epoch is None else int(epoch))) % 2**62
         order = torch.randperm(self.size, generator=torch.Generator().manual_seed(base)).tolist()
@@ -106,6 +118,21 @@ class ClipDataset(Dataset):
         augment: torch.nn.Module | None = None,
         on_bad_sample: BadSamplePolicy = "fail",
     ):
+        """Index the clips of ``scenes``: one per frame, that frame as the reference.
+
+        Args:
+            scenes: the frames of each scene (log), in time order.
+            sampler: which frames around a reference form a clip.
+            reader: the label folder's reader.
+            image_size: ``(H, W)`` the images are resized to (K scaled to match).
+            image_label_stride: the image-level labels are at ``ceil(image_size / stride)``.
+            augment: photometric jitter applied to the whole clip (same parameters on every frame), or None.
+            on_bad_sample: ``fail`` raises on a sample that cannot be loaded; ``skip`` replaces it by the next
+                good one with a warning.
+
+        Raises:
+            ConfigError: ``on_bad_sample`` is neither ``fail`` nor ``skip``.
+        """
         if on_bad_sample not in ("fail", "skip"):
             raise ConfigError(f"must be fail or skip, got {on_bad_sample!r}", field="on_bad_sample")
         self.scenes = scenes
@@ -130,11 +157,14 @@ class ClipDataset(Dataset):
         self.augment = augment
 
     def __len__(self) -> int:
+        """The number of clips: one per frame of every scene."""
         return len(self.items)
 
     def __getitem__(self, index: int | tuple[int, int]) -> dict:
-        """The clip of ``index``; ``(index, seed)`` (from :class:`EpochShuffle`) draws its random gaps and
-        jitter from ``seed`` alone, so that a run resumed at an epoch sees the same clips.
+        """The clip of ``index`` (a dict of :class:`~bevlab.data.batch.Clip`'s keys, without the batch axis).
+
+        ``(index, seed)`` (from :class:`EpochShuffle`) draws its random gaps and jitter from ``seed`` alone,
+        so that a run resumed at an epoch sees the same clips.
 
         A sample that cannot be loaded (:class:`~bevlab.errors.BadSampleError`) raises
         (``on_bad_sample="fail"``) or is replaced by the next good one with a warning; then the sample's
@@ -164,8 +194,10 @@ class ClipDataset(Dataset):
         )
 
     def load(self, index: int) -> dict:
-        """The clip of ``index``; raises :class:`~bevlab.errors.BadSampleError` naming a file that cannot be
-        read.
+        """The clip of ``index``, loaded once, without replacing a bad sample.
+
+        Raises:
+            BadSampleError: an image or label file cannot be read (the error names it).
         """
         s, ref = self.items[index]
         name = self.names[s]

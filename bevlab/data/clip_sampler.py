@@ -1,11 +1,10 @@
-"""Which keyframes form a clip: N frames around a reference keyframe (docs/protocol.md, "Clips"), shared by
-every dataset.
+"""Which keyframes form a clip: N frames around a reference keyframe (docs/protocol.md, "Clips").
 
-A clip of ``num_frames`` frames has its reference at ``ref_index`` (0 = oldest; negative values count from the
-newest, as in Python: -1 = the newest frame, the online setting); consecutive frames are
-``gap`` keyframes apart. Training draws every gap independently from ``gap = (min, max)`` (the paper: 1-3);
-evaluation uses a fixed gap (``min == max``; the paper: 3). Frames before the first or after the last keyframe
-of a scene are clamped to it, so a clip near a scene end repeats its end frame.
+The same for every dataset: a clip of ``num_frames`` frames has its reference at ``ref_index`` (0 = oldest;
+negative values count from the newest, as in Python: -1 = the newest frame, the online setting); consecutive
+frames are ``gap`` keyframes apart. Training draws every gap independently from ``gap = (min, max)`` (the
+paper: 1-3); evaluation uses a fixed gap (``min == max``; the paper: 3). Frames before the first or after the
+last keyframe of a scene are clamped to it, so a clip near a scene end repeats its end frame.
 """
 
 from __future__ import annotations
@@ -23,8 +22,15 @@ def clip_positions(reference: int, length: int, ref_index: int, gaps: Sequence[i
 
     Args:
         reference: position of the reference keyframe (``0 <= reference < length``).
+        length: keyframes of the scene; positions outside ``[0, length)`` are clamped to its ends.
         ref_index: index of the reference within the clip.
         gaps: ``num_frames - 1`` gaps; ``gaps[i]`` separates clip frames ``i`` and ``i + 1``.
+
+    Returns:
+        ``num_frames`` positions in ``[0, length)``, oldest first.
+
+    Raises:
+        ValueError: ``ref_index`` is outside the clip.
     """
     if not 0 <= reference < length:
         raise ValueError(f"clip_positions: reference {reference} outside a scene of {length} keyframes")
@@ -52,6 +58,11 @@ class ClipSampler:
     """Prefix of the option names in error messages (e.g. ``train`` -> ``train_num_frames``)."""
 
     def __post_init__(self) -> None:
+        """Check the options and normalise ``ref_index`` to ``[0, num_frames)`` and ``gap`` to a tuple.
+
+        Raises:
+            ConfigError: an option is invalid (named with ``name``'s prefix, e.g. ``train_gap``).
+        """
         if not isinstance(self.num_frames, int) or self.num_frames < 1:
             raise ConfigError(
                 f"must be an integer >= 1, got {self.num_frames!r}", field=f"{self.name}_num_frames"
@@ -74,6 +85,7 @@ class ClipSampler:
 
     @property
     def deterministic(self) -> bool:
+        """Whether every clip uses the same gap (``min == max``: no random draws, as for evaluation)."""
         return self.gap[0] == self.gap[1]
 
     def gaps(self, generator: torch.Generator | None = None) -> list[int]:

@@ -29,8 +29,10 @@ def process_share(trainer: Any) -> tuple[int, int] | None:
 
 
 def eval_sampler(trainer: Any, dataset: Sized, stage: str) -> Sampler | None:
-    """An unpadded distributed sampler over ``dataset`` for a trainer with several processes (None: one
-    process, the DataLoader's sequential order).
+    """An unpadded distributed sampler over ``dataset`` for a trainer with several processes.
+
+    Returns:
+        None with one process (the DataLoader's sequential order).
 
     Raises:
         ConfigError: the stage has fewer clips than processes (a process without a batch would hang DDP).
@@ -51,9 +53,7 @@ def eval_sampler(trainer: Any, dataset: Sized, stage: str) -> Sampler | None:
 
 
 def shared_seed(trainer: Any, seed: int) -> int:
-    """Rank 0's ``seed`` on every process (a collective call with several processes; ``seed`` itself with
-    one).
-    """
+    """Rank 0's ``seed`` on every process (a collective call with several processes; ``seed`` with one)."""
     if process_share(trainer) is None:
         return int(seed)
     return int(trainer.strategy.broadcast(int(seed), src=0))

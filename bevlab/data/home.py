@@ -33,8 +33,10 @@ def data_home() -> Path:
 
 
 def is_cwd_relative(path: str | os.PathLike) -> bool:
-    """True for a relative path written as ``./x``, ``../x``, ``.`` or ``..`` (relative to the working
-    directory by the rule above). Only the text tells: ``Path("./x")`` is already ``x``.
+    """True for a relative path written as ``./x``, ``../x``, ``.`` or ``..``.
+
+    Such a path is relative to the working directory by the rule above. Only the text tells: ``Path("./x")``
+    is already ``x``.
     """
     text = os.fspath(path)
     seps = (os.sep, os.altsep) if os.altsep else (os.sep,)
@@ -42,8 +44,10 @@ def is_cwd_relative(path: str | os.PathLike) -> bool:
 
 
 def data_path(path: str | os.PathLike) -> Path:
-    """The absolute path of a data path by bevlab's rule (module docstring): absolute or ``~`` as it is,
-    ``./``/``../`` under the working directory, anything else under :func:`data_home`.
+    """The absolute path of a data path by bevlab's rule (module docstring).
+
+    Absolute or ``~`` as it is, ``./``/``../`` under the working directory, anything else under
+    :func:`data_home`.
     """
     expanded = Path(os.fspath(path)).expanduser()
     if expanded.is_absolute():
@@ -54,9 +58,17 @@ def data_path(path: str | os.PathLike) -> Path:
 
 
 def not_in_data_home(text: str | os.PathLike, resolved: Path, field: str) -> None:
-    """Raise a :class:`~bevlab.errors.DataError` when the data path ``text`` (an option's value, resolved to
-    ``resolved``) does not exist in the data home but does in the working directory, where bevlab looked
-    before it had a data home: the message says how to use that folder.
+    """Refuse a relative data path that is in the working directory but not in the data home.
+
+    bevlab looked in the working directory before it had a data home; the error says how to use that folder.
+
+    Args:
+        text: the option's value, as written.
+        resolved: ``text`` resolved by :func:`data_path`.
+        field: the option's name (for the error).
+
+    Raises:
+        DataError: ``resolved`` does not exist but ``text`` does, relative to the working directory.
     """
     from bevlab.errors import DataError
 
@@ -74,8 +86,10 @@ def not_in_data_home(text: str | os.PathLike, resolved: Path, field: str) -> Non
 
 
 def data_lock(folder: str | os.PathLike, timeout: float = -1):
-    """An inter-process lock (``filelock.FileLock`` on ``<folder>.lock``) held while bevlab makes ``folder``
-    on first use, so that runs started at the same time on one data home do not write it twice.
+    """An inter-process lock held while bevlab makes ``folder`` on first use.
+
+    A ``filelock.FileLock`` on ``.<name>.lock`` next to ``folder`` (whose parent it creates), so that runs
+    started at the same time on one data home do not write it twice; ``timeout`` in seconds, -1: wait.
     """
     from filelock import FileLock
 

@@ -95,8 +95,10 @@ def _corrupt(path: str) -> BadSampleError:
 
 
 def _reduced_flag(image_hw: tuple[int, int], size_hw: tuple[int, int]) -> int:
-    """The OpenCV flag that decodes a JPEG of ``image_hw`` at 1/2, 1/4 or 1/8 scale when that still exceeds
-    ``size_hw`` (and divides the size exactly).
+    """The OpenCV imread flag for a JPEG of ``image_hw`` that will be resized to ``size_hw``.
+
+    The strongest reduction (1/8, 1/4 or 1/2) that divides ``image_hw`` exactly and still leaves at least
+    ``size_hw`` (decoding fewer pixels is faster), else full size.
     """
     h, w = image_hw
     reduced = (
@@ -113,8 +115,10 @@ def _reduced_flag(image_hw: tuple[int, int], size_hw: tuple[int, int]) -> int:
 def undistort(
     image: np.ndarray, intrinsics: np.ndarray, distortion: tuple[float, float, float]
 ) -> np.ndarray:
-    """The pinhole image of the same ``intrinsics`` and size from a radially distorted one
-    (``x_d = x (1 + k1 r^2 + k2 r^4 + k3 r^6)`` in normalised coordinates, Argoverse 2's model), bilinear.
+    """The pinhole image of the same ``intrinsics`` and size from a radially distorted one, bilinear.
+
+    The distortion is Argoverse 2's model, ``x_d = x (1 + k1 r^2 + k2 r^4 + k3 r^6)`` in normalised
+    coordinates; all three zero returns ``image`` itself.
     """
     k1, k2, k3 = (float(v) for v in distortion)
     if k1 == k2 == k3 == 0.0:
@@ -123,8 +127,10 @@ def undistort(
 
 
 def check_image_size(path: str, actual_hw: tuple[int, int], calibrated_hw: tuple[int, int]) -> None:
-    """Warn (once per pair of sizes) when an image is a resized copy of its calibrated size; raise a
-    :class:`BadSampleError` when its aspect ratio differs (K would not match it).
+    """Warn (once per pair of sizes) when an image is a resized copy of its calibrated size.
+
+    Raises:
+        BadSampleError: its aspect ratio differs from the calibrated one (K would not match it).
     """
     if tuple(actual_hw) == tuple(calibrated_hw):
         return

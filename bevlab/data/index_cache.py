@@ -31,8 +31,10 @@ INDEX_FORMAT = 1
 
 @dataclass
 class CameraIndex:
-    """What ``setup`` needs of the tables: the sensors' channels, every scene's name and the camera keyframes
-    of the scenes indexed so far.
+    """What ``setup`` needs of the tables, picklable: channels, scene names and the indexed keyframes.
+
+    ``channels`` are the sensors' channels, ``scene_names`` every scene's name and ``scenes`` the camera
+    keyframes of the scenes indexed so far (more are added as other splits need them).
     """
 
     channels: list[str]
@@ -56,6 +58,7 @@ def cache_path(dataroot: Path, version: str, camera: str) -> Path | None:
 
 
 def read_index(path: Path | None) -> CameraIndex | None:
+    """The cached index at ``path``, or None when there is none or it does not unpickle (never an error)."""
     if path is None or not path.is_file():
         return None
     try:
@@ -68,6 +71,7 @@ def read_index(path: Path | None) -> CameraIndex | None:
 
 
 def write_index(path: Path | None, index: CameraIndex) -> None:
+    """Write ``index`` to ``path`` atomically (nothing for None); a failed write is logged, never raised."""
     if path is None:
         return
 

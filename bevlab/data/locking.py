@@ -29,9 +29,13 @@ _held: dict[str, int] = {}
 
 @contextlib.contextmanager
 def exclusive_folder(folder: str | Path, command: str) -> Iterator[Path]:
-    """Create ``folder`` if needed and hold an exclusive lock on it; a :class:`~bevlab.errors.WriteError`
-    when another process holds it (where the file system cannot lock, e.g. some network file systems, the
-    folder is used unlocked with a debug message).
+    """Create ``folder`` if needed and hold an exclusive lock on it while the context runs.
+
+    Where the file system cannot lock (e.g. some network file systems) the folder is used unlocked, with a
+    debug message. A re-entrant call from this process keeps the lock it holds.
+
+    Raises:
+        WriteError: ``folder`` is not a folder, or another process (running ``command``) holds it.
     """
     import fcntl
 
@@ -73,8 +77,10 @@ def exclusive_folder(folder: str | Path, command: str) -> Iterator[Path]:
 
 
 def locked_output(parameter: str, command: str) -> Callable[[F], F]:
-    """Decorate a function that writes into the folder given as its argument ``parameter``: the folder is
-    held with :func:`exclusive_folder` while the function runs.
+    """Decorate a function that writes into the folder given as its argument ``parameter``.
+
+    The folder is held with :func:`exclusive_folder` (``command`` names the writer in its error) while the
+    function runs.
     """
 
     def decorate(fn: F) -> F:

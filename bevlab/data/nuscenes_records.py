@@ -36,9 +36,11 @@ def check_dataroot(dataroot: str | Path, version: str) -> None:
 
 
 def load_nuscenes(dataroot: str | Path, version: str):
-    """``NuScenes(version, dataroot)`` without its chatter; a missing dataroot, version folder or table, a
-    table that does not parse and a record that refers to a missing one are :class:`DataError` naming the
-    file.
+    """``NuScenes(version, dataroot)`` without its chatter.
+
+    Raises:
+        DataError: a missing dataroot, version folder or table, a table that does not parse or a record that
+            refers to a missing one (the error names the file).
     """
     from nuscenes import NuScenes
 
@@ -48,8 +50,9 @@ def load_nuscenes(dataroot: str | Path, version: str):
 
 
 def load_tables(dataroot: str | Path, version: str) -> NuScenesTables:
-    """The tables as :class:`NuScenesTables` (what label generation reads: the devkit's records without
-    importing it); errors as :func:`load_nuscenes`.
+    """The tables as :class:`NuScenesTables`: the devkit's records, read without importing it.
+
+    What label generation reads. Errors as :func:`load_nuscenes`.
     """
     return _load_checked(lambda: NuScenesTables(dataroot, version), dataroot, version)
 
@@ -87,9 +90,7 @@ def _load_checked(load: Callable, dataroot: str | Path, version: str):
 
 
 def _missing_field(err: BaseException) -> tuple[str, str] | None:
-    """``(table, "<table> '<token>': <field>")`` when the devkit's index failed on a record lacking a
-    field.
-    """
+    """``(table, "<table> '<token>': <field>")`` when the devkit's index failed on a field a record lacks."""
     import traceback
 
     if not isinstance(err, KeyError) or not err.args:
@@ -136,8 +137,11 @@ def table_file(nusc, table: str) -> Path:
 
 
 def nuscenes_record(nusc, table: str, token: str, referrer: str) -> dict:
-    """``nusc.get(table, token)``; a missing record is a :class:`DataError` naming the table file and the
-    record that refers to it (``referrer``, e.g. ``sample_data <token>``).
+    """``nusc.get(table, token)``, checked to be a record.
+
+    Raises:
+        DataError: the record is missing or not a JSON object; the error names the table file and the record
+            that refers to it (``referrer``, e.g. ``sample_data <token>``).
     """
     try:
         record = nusc.get(table, token)
@@ -162,16 +166,20 @@ def scene_location(nusc, scene: dict) -> str:
 
 
 def sample_data_field(nusc, sample_data: dict, name: str):
-    """A field of a ``sample_data`` record; a missing one is a :class:`DataError` naming table, token and
-    field.
+    """A field of a ``sample_data`` record.
+
+    Raises:
+        DataError: the field is missing (the error names table, token and field).
     """
     return record_field(sample_data, name, source=table_file(nusc, "sample_data"),
                         what=f"sample_data {sample_data.get('token')!r}")  # fmt: skip
 
 
 def sample_data_file(nusc, sample_data: dict) -> Path:
-    """``<dataroot>/<filename>`` of a ``sample_data`` record; a missing filename or one that leaves the
-    dataroot (absolute, ``..``) is a :class:`DataError`.
+    """``<dataroot>/<filename>`` of a ``sample_data`` record.
+
+    Raises:
+        DataError: the filename is missing or leaves the dataroot (absolute, ``..``).
     """
     filename = sample_data_field(nusc, sample_data, "filename")
     return path_under(nusc.dataroot, filename, source=table_file(nusc, "sample_data"),
@@ -189,8 +197,11 @@ def image_size(nusc, sample_data: dict) -> tuple[int, int]:
 
 
 def camera_sample_data(nusc, sample: dict, camera: str, scene_name: str) -> dict:
-    """The ``sample_data`` record of ``camera`` of a keyframe, checked: it exists, its token can name a label
-    file, its filename stays under the dataroot and its width and height are whole pixels.
+    """The ``sample_data`` record of ``camera`` of a keyframe, checked.
+
+    Raises:
+        DataError: the record is missing, its token cannot name a label file, its filename leaves the
+            dataroot or its width or height is not a whole number of pixels.
     """
     data = record_field(
         sample, "data", source=table_file(nusc, "sample"), what=f"sample {sample.get('token')!r}"
@@ -210,8 +221,11 @@ def camera_sample_data(nusc, sample: dict, camera: str, scene_name: str) -> dict
 
 
 def checked_rigid(record: dict, table: str, nusc=None) -> np.ndarray:
-    """``(4, 4)`` float64 transform of a nuScenes ``ego_pose`` / ``calibrated_sensor`` record; a missing,
-    non-finite or zero field is a :class:`DataError` naming the table and record.
+    """``(4, 4)`` float64 transform of a nuScenes ``ego_pose`` / ``calibrated_sensor`` record.
+
+    Raises:
+        DataError: ``translation`` or ``rotation`` is missing, non-finite or a zero quaternion (the error
+            names the table and record).
     """
     from bevlab.data.labels.frames import rigid_from_nuscenes
 
@@ -238,8 +252,11 @@ def checked_rigid(record: dict, table: str, nusc=None) -> np.ndarray:
 
 
 def checked_intrinsics(record: dict, nusc=None) -> np.ndarray:
-    """``(3, 3)`` float64 ``camera_intrinsic`` of a ``calibrated_sensor`` record; anything but a finite
-    pinhole matrix (fx, fy > 0, last row 0 0 1) is a :class:`DataError` naming the table and record.
+    """``(3, 3)`` float64 ``camera_intrinsic`` of a ``calibrated_sensor`` record.
+
+    Raises:
+        DataError: it is anything but a finite pinhole matrix (fx, fy > 0, last row 0 0 1); the error names
+            the table and record.
     """
     where = Path(nusc.dataroot) / nusc.version / "calibrated_sensor.json" if nusc is not None else None
     value = record.get("camera_intrinsic")
@@ -265,8 +282,10 @@ def checked_intrinsics(record: dict, nusc=None) -> np.ndarray:
 
 
 def world_from_sensor(nusc, sample_data: dict) -> np.ndarray:
-    """``(4, 4)`` pose of a sample_data's sensor in the global frame (ego pose @ calibration); a missing or
-    broken ego pose or calibration is a :class:`DataError` naming the table and record.
+    """``(4, 4)`` float64 pose of a sample_data's sensor in the global frame (ego pose @ calibration).
+
+    Raises:
+        DataError: the ego pose or calibration is missing or broken (the error names the table and record).
     """
     referrer = f"sample_data {sample_data.get('token')!r} ({sample_data.get('filename')})"
     pose = nuscenes_record(nusc, "ego_pose", sample_data_field(nusc, sample_data, "ego_pose_token"), referrer)

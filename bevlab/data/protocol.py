@@ -113,11 +113,17 @@ class LabelLayout:
     """Bits ``0 .. m-1`` (``m <= BIT_FOV``) of the bevlab static file."""
 
     def __post_init__(self) -> None:
+        """Check that the classes fit the bit layout.
+
+        Raises:
+            ValueError: more static classes than ``BIT_FOV`` or more than 15 PON classes.
+        """
         if len(self.static_classes) > BIT_FOV or len(self.pon_classes) > 15:
             raise ValueError(f"LabelLayout {self.dataset}: too many classes for the bit layout")
 
     @property
     def pon_ignore_bit(self) -> int:
+        """The PON file's ignore bit: the bit after its classes'."""
         return len(self.pon_classes)
 
     @property

@@ -22,11 +22,13 @@ MAX_IMAGE_SIDE = 100_000
 
 
 def path_under(root: str | Path, value: Any, *, source: str | Path, field: str) -> Path:
-    """``root / value`` for a relative path ``value`` of a record that stays under ``root`` (lexically: a
-    symbolic link inside the dataset may point anywhere, as real datasets spread over disks do).
+    """``root / value`` for a relative path ``value`` of a record that stays under ``root``.
 
-    An absolute path, a path with ``..`` that leaves ``root``, an empty value or one that is not a string is a
-    :class:`DataError`.
+    The check is lexical: a symbolic link inside the dataset may point anywhere, as real datasets spread over
+    disks do.
+
+    Raises:
+        DataError: ``value`` is absolute, leaves ``root`` with ``..``, is empty, holds NUL or is not a string.
     """
     if not isinstance(value, str) or not value.strip():
         raise DataError(
@@ -44,9 +46,13 @@ def path_under(root: str | Path, value: Any, *, source: str | Path, field: str) 
 
 
 def file_key(value: Any, *, source: str | Path, field: str) -> str:
-    """``value`` when it can name a file inside a folder (a label's key): a non-empty string whose
-    ``/``-separated parts are names (not empty, ``.`` or ``..``, no NUL or backslash), not an absolute path.
-    Otherwise a :class:`DataError` (a token such as ``../../x`` would write outside the label folder).
+    """``value`` when it can name a file inside a folder (a label's key).
+
+    That is a non-empty string whose ``/``-separated parts are names (not empty, ``.`` or ``..``, no NUL or
+    backslash), not an absolute path.
+
+    Raises:
+        DataError: it cannot (a token such as ``../../x`` would write outside the label folder).
     """
     bad = not isinstance(value, str) or not value or "\0" in value or "\\" in value or value.startswith("/")
     if not bad:
@@ -60,8 +66,10 @@ def file_key(value: Any, *, source: str | Path, field: str) -> str:
 
 
 def image_side(value: Any, *, source: str | Path, field: str) -> int:
-    """A width or height in pixels: a whole number in ``1 .. MAX_IMAGE_SIDE``; NaN, 0, negative, fractional
-    or absurd values are a :class:`DataError` (they would scale K wrongly, silently).
+    """A width or height in pixels, checked to be a whole number in ``1 .. MAX_IMAGE_SIDE``.
+
+    Raises:
+        DataError: NaN, 0, negative, fractional or absurd values (they would scale K wrongly, silently).
     """
     ok = isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value)
     if not ok or value != int(value) or not 1 <= value <= MAX_IMAGE_SIDE:
@@ -73,8 +81,11 @@ def image_side(value: Any, *, source: str | Path, field: str) -> int:
 
 
 def record_field(record: Any, name: str, *, source: str | Path, what: str) -> Any:
-    """``record[name]``; a record that is not a mapping or lacks the field is a :class:`DataError` naming the
-    record (``what``, e.g. ``sample_data '<token>'``) and the field.
+    """``record[name]``, checked.
+
+    Raises:
+        DataError: the record is not a mapping or lacks the field; the error names the record (``what``,
+            e.g. ``sample_data '<token>'``) and the field.
     """
     if not isinstance(record, dict):
         raise DataError(f"is not a record (a JSON object), got {type(record).__name__}", path=source,

@@ -59,8 +59,21 @@ def render_check(
     title: str = "",
     layout: LabelLayout = NUSCENES_LAYOUT,
 ) -> Path:
-    """Write one check PNG. ``image`` ``(H, W, 3)`` uint8 RGB at the size ``intrinsics`` belong to;
-    ``world_from_cam`` in the ground frame the labels were made in.
+    """Write one check PNG: the image with the FOV and labels drawn on it, and both label files.
+
+    Args:
+        path: the PNG to write.
+        image: ``(H, W, 3)`` uint8 RGB at the size ``intrinsics`` belong to.
+        intrinsics: ``(3, 3)`` K of ``image``.
+        world_from_cam: ``(4, 4)`` camera pose in the ground frame the labels were made in.
+        pon: ``(gh, gw)`` uint16 PON file.
+        bevlab: ``(gh, gw)`` uint16 bevlab file.
+        grid: the labels' BEV grid.
+        title: the figure's title (e.g. scene, camera and token).
+        layout: the dataset's classes and bits.
+
+    Returns:
+        ``path``.
     """
     import matplotlib
 

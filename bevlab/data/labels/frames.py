@@ -19,8 +19,9 @@ MIN_DEPTH = 0.1
 
 
 def matmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``a @ b`` of small matrices with every sum taken in index order, as torch's CPU kernel does for them
-    (numpy's BLAS may fuse or reorder the products: results then differ in the last bit).
+    """``a @ b`` of small matrices with every sum taken in index order, as torch's CPU kernel does for them.
+
+    numpy's BLAS may fuse or reorder the products: results then differ in the last bit.
     """
     out = a[:, 0, None] * b[None, 0, :]
     for k in range(1, a.shape[1]):
@@ -29,8 +30,10 @@ def matmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def quaternion_to_matrix(q_wxyz) -> np.ndarray:
-    """``(3, 3)`` rotation of a quaternion ``w, x, y, z`` of any norm > 0
-    (:func:`bevlab.geometry.quaternion_to_matrix`).
+    """``(3, 3)`` rotation of a quaternion ``w, x, y, z`` of any norm > 0 (as bevlab.geometry's).
+
+    Raises:
+        ValueError: not 4 numbers, zero or not finite.
     """
     q = np.asarray(q_wxyz, dtype=np.float64)
     if q.shape != (4,):
@@ -49,9 +52,7 @@ def quaternion_to_matrix(q_wxyz) -> np.ndarray:
 
 
 def rigid_from_nuscenes(translation, rotation_wxyz) -> np.ndarray:
-    """``(4, 4)`` of a nuScenes ``ego_pose`` / ``calibrated_sensor`` record
-    (:func:`bevlab.geometry.rigid_from_nuscenes`).
-    """
+    """``(4, 4)`` of a nuScenes ``ego_pose`` / ``calibrated_sensor`` record (as bevlab.geometry's)."""
     out = np.eye(4)
     out[:3, :3] = quaternion_to_matrix(rotation_wxyz)
     out[:3, 3] = np.asarray(translation, dtype=np.float64)
@@ -59,9 +60,7 @@ def rigid_from_nuscenes(translation, rotation_wxyz) -> np.ndarray:
 
 
 def invert_rigid(a_from_b: np.ndarray) -> np.ndarray:
-    """``b_from_a`` of a ``(4, 4)`` rigid transform: ``R^T, -R^T t``
-    (:func:`bevlab.geometry.invert_rigid`).
-    """
+    """``b_from_a`` of a ``(4, 4)`` rigid transform ``a_from_b``: ``R^T, -R^T t`` (as bevlab.geometry's)."""
     r_t = a_from_b[:3, :3].T
     out = np.zeros((4, 4))
     out[:3, :3] = r_t
@@ -71,8 +70,9 @@ def invert_rigid(a_from_b: np.ndarray) -> np.ndarray:
 
 
 def ground_from_bev(world_from_cam: np.ndarray) -> np.ndarray:
-    """``(4, 3)``: the camera's BEV ``(x, z, 1)`` -> homogeneous world ground ``(X, Y, 0, 1)`` (PON's affine
-    lift, :func:`bevlab.geometry.ground_from_bev`).
+    """``(4, 3)``: the camera's BEV ``(x, z, 1)`` -> homogeneous world ground ``(X, Y, 0, 1)``.
+
+    PON's affine lift (:func:`bevlab.geometry.ground_from_bev`).
     """
     out = np.zeros((4, 3))
     out[:2, 0] = world_from_cam[:2, 0]
@@ -88,8 +88,12 @@ def ground2d_from_bev(world_from_cam: np.ndarray) -> np.ndarray:
 
 
 def img_from_bev(intrinsics: np.ndarray, world_from_cam: np.ndarray) -> np.ndarray:
-    """``(3, 3)`` homography: the camera's own BEV ``(x, z, 1)`` -> its pixels
-    (:func:`bevlab.geometry.img_from_bev` with the camera as its own reference).
+    """``(3, 3)`` homography: the camera's own BEV ``(x, z, 1)`` -> its pixels.
+
+    :func:`bevlab.geometry.img_from_bev` with the camera as its own reference.
+
+    Raises:
+        ValueError: the last row of ``intrinsics`` is not ``(0, 0, 1)``.
     """
     k = np.asarray(intrinsics, dtype=np.float64)
     if not np.allclose(k[2], [0.0, 0.0, 1.0]):
@@ -99,9 +103,7 @@ def img_from_bev(intrinsics: np.ndarray, world_from_cam: np.ndarray) -> np.ndarr
 
 
 def grid_coords(grid: BEVGrid) -> tuple[np.ndarray, np.ndarray]:
-    """``x`` of every column ``(w,)`` and ``z`` of every row ``(h,)``, metres (``BEVGrid.x_coords`` and
-    ``z_coords``).
-    """
+    """``x`` of every column ``(w,)`` and ``z`` of every row ``(h,)``, metres (as ``BEVGrid.x_coords``)."""
     x = grid.x_min + grid.resolution * np.arange(grid.width, dtype=np.float64)
     z = grid.z_min + grid.resolution * np.arange(grid.height, dtype=np.float64)
     return x, z
@@ -110,8 +112,10 @@ def grid_coords(grid: BEVGrid) -> tuple[np.ndarray, np.ndarray]:
 def fov_mask(
     img_from_bev_: np.ndarray, grid: BEVGrid, image_hw: tuple[int, int], min_depth: float = MIN_DEPTH
 ) -> np.ndarray:
-    """``(h, w)`` bool: cells whose ground point lies more than ``min_depth`` in front of the camera and
-    projects into the image of size ``image_hw`` (:func:`bevlab.geometry.fov_mask`).
+    """``(h, w)`` bool: cells whose ground point is in front of the camera and projects into the image.
+
+    In front: more than ``min_depth`` metres along the optical axis; the image has size ``image_hw``
+    (:func:`bevlab.geometry.fov_mask`).
     """
     x, z = grid_coords(grid)
     x, z = x[None, :], z[:, None]

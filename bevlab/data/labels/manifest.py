@@ -61,20 +61,29 @@ def file_formats(layout: LabelLayout = NUSCENES_LAYOUT) -> dict[str, Any]:
 
 @dataclass
 class Manifest:
+    """What made a label folder (its ``manifest.json``, see the module doc)."""
+
     dataset: str
+    """``nuscenes`` or ``argoverse2``."""
     dataset_version: str
+    """nuScenes table folder (``v1.0-trainval``, ...) or Argoverse 2 split (``train``, ``val``, ``test``)."""
     grid: BEVGrid
     generator_version: int = GENERATOR_VERSION
     formats: dict[str, Any] = field(default_factory=file_formats)
+    """The bit layouts of both label files (:func:`file_formats`)."""
     cameras: list[str] = field(default_factory=list)
     scenes: list[str] = field(default_factory=list)
+    """Scene names (nuScenes) or log ids (Argoverse 2) labelled so far."""
     counts: dict[str, int] = field(default_factory=dict)
+    """Scenes, camera keyframes and files of each kind, written when a run finishes."""
     complete: bool = False
+    """False while a run is under way or after one was interrupted."""
     bevlab_version: str = ""
     options: dict[str, Any] = field(default_factory=dict)
     """Generator options that change which frames are labelled (Argoverse 2: ``every``); must match."""
 
     def to_dict(self) -> dict[str, Any]:
+        """The JSON content of ``manifest.json`` (lists sorted)."""
         return {
             "generator": "bevlab prepare",
             "generator_version": self.generator_version,
@@ -92,6 +101,11 @@ class Manifest:
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any], source: str = "manifest") -> Manifest:
+        """The manifest of :meth:`to_dict`'s content.
+
+        Raises:
+            DataError: a field is missing or of the wrong type (the error names ``source``).
+        """
         try:
             return cls(
                 dataset=d["dataset"],
@@ -115,6 +129,7 @@ class Manifest:
             ) from None  # fmt: skip
 
     def write(self, folder: str | Path) -> None:
+        """Write ``<folder>/manifest.json`` atomically."""
         atomic_write_json(Path(folder) / MANIFEST, self.to_dict())
 
     def mismatch(self, other: Manifest) -> str | None:
@@ -157,22 +172,27 @@ class ClassCounts:
     positive: dict[str, int] = field(default_factory=dict)
 
     def add(self, other: ClassCounts) -> None:
+        """Add ``other``'s counts into these."""
         self.cells += other.cells
         for k, v in other.positive.items():
             self.positive[k] = self.positive.get(k, 0) + v
 
     def to_dict(self) -> dict[str, Any]:
+        """``{"cells": N, "positive": {class: N}}`` (classes sorted), as in ``stats.json``."""
         return {"cells": self.cells, "positive": dict(sorted(self.positive.items()))}
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> ClassCounts:
+        """The counts of :meth:`to_dict`'s content (``KeyError``, ``ValueError`` when malformed)."""
         return cls(int(d["cells"]), {k: int(v) for k, v in d["positive"].items()})
 
 
 @dataclass
 class SceneStats:
-    """Counts of one scene and camera for both files: the PON file's classes on non-ignored cells; bevlab's
-    static classes on visible cells (FOV, not occluded, not unmapped) and occlusion on FOV cells.
+    """Counts of one scene and camera for both label files.
+
+    The PON file's classes on non-ignored cells; bevlab's static classes on visible cells (FOV, not occluded,
+    not unmapped) and occlusion on FOV cells.
     """
 
     samples: int = 0
@@ -181,12 +201,14 @@ class SceneStats:
     occlusion_fov: ClassCounts = field(default_factory=ClassCounts)
 
     def add(self, other: SceneStats) -> None:
+        """Add ``other``'s samples and counts into these."""
         self.samples += other.samples
         self.pon.add(other.pon)
         self.static_visible.add(other.static_visible)
         self.occlusion_fov.add(other.occlusion_fov)
 
     def to_dict(self) -> dict[str, Any]:
+        """The JSON content of one scene and camera in ``stats.json``."""
         return {
             "samples": self.samples,
             "pon": self.pon.to_dict(),
@@ -196,6 +218,7 @@ class SceneStats:
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> SceneStats:
+        """The statistics of :meth:`to_dict`'s content (``KeyError``, ``ValueError`` when malformed)."""
         return cls(
             int(d["samples"]),
             ClassCounts.from_dict(d["pon"]),
@@ -204,8 +227,10 @@ class SceneStats:
         )
 
     def frequencies(self, layout: LabelLayout = NUSCENES_LAYOUT) -> dict[str, float]:
-        """Positive fraction per class: static classes on visible cells (bevlab file), objects on PON's
-        non-ignored cells, ``occlusion`` on FOV cells.
+        """Positive fraction per class of ``layout`` and ``occlusion`` (0 where no cell was counted).
+
+        Static classes on visible cells (bevlab file), objects on PON's non-ignored cells, ``occlusion`` on
+        FOV cells.
         """
         out: dict[str, float] = {}
         for name in layout.object_classes:
@@ -281,6 +306,7 @@ def _check_counts(counts: Any, path: Path, where: str, hint: str) -> None:
 
 
 def write_stats(folder: str | Path, stats: Mapping[str, Mapping[str, SceneStats]]) -> None:
+    """Write ``<folder>/stats.json`` atomically from the statistics per scene and camera."""
     atomic_write_json(
         Path(folder) / STATS,
         {

@@ -36,8 +36,9 @@ class MapPolygons:
         return {name: shapely.bounds(polys) for name, polys in self.polygons.items() if polys}
 
     def query(self, patch: shapely.Polygon) -> dict[str, list[shapely.Polygon]]:
-        """Polygons per static class whose bounding box meets the bounding box of ``patch`` (what
-        ``shapely.STRtree.query`` finds), in their stored order.
+        """Polygons per static class whose bounding box meets the bounding box of ``patch``.
+
+        The polygons ``shapely.STRtree.query`` finds, in their stored order.
         """
         return {
             name: [self.polygons[name][i] for i in _meeting(bounds, patch.bounds)]
@@ -45,8 +46,9 @@ class MapPolygons:
         }
 
     def query_rings(self, patch: shapely.Polygon) -> PolygonRings:
-        """:meth:`query` as :class:`PolygonRings` grouped by class (the rasteriser's input: no shapely
-        objects are made).
+        """:meth:`query` as :class:`PolygonRings` grouped by class: the rasteriser's input.
+
+        Selected from :attr:`rings` by bounding box, without making shapely objects.
         """
         return self.rings.select(self.rings.near(patch.bounds))
 

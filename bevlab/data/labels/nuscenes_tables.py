@@ -67,6 +67,14 @@ class NuScenesTables:
     """
 
     def __init__(self, dataroot: str | Path, version: str) -> None:
+        """Read every table of ``<dataroot>/<version>/`` and build the devkit's reverse indexes.
+
+        Raises:
+            FileNotFoundError: a table file is missing (:func:`~bevlab.data.nuscenes_records.load_tables`
+                turns this and the other errors into a :class:`~bevlab.errors.DataError`).
+            json.JSONDecodeError: a table does not parse.
+            KeyError: a record refers to a missing one.
+        """
         self.dataroot = str(dataroot)
         self.version = version
         self.table_names = list(TABLE_NAMES)
@@ -77,6 +85,7 @@ class NuScenesTables:
 
     @property
     def table_root(self) -> str:
+        """The folder of the table files, ``<dataroot>/<version>``."""
         return str(Path(self.dataroot) / self.version)
 
     def _load_table(self, table_name: str) -> list[dict]:
@@ -111,16 +120,18 @@ class NuScenesTables:
 
 
 def read_lidar_points(path: str | Path) -> np.ndarray:
-    """``(n, 3)`` float64 ``x, y, z`` of a nuScenes ``.pcd.bin`` sweep (5 float32 per point), in the LiDAR
-    frame: ``LidarPointCloud.from_file(path).points[:3].T``.
+    """``(n, 3)`` float64 ``x, y, z`` of a nuScenes ``.pcd.bin`` sweep (5 float32 per point), LiDAR frame.
+
+    The same as the devkit's ``LidarPointCloud.from_file(path).points[:3].T``.
     """
     return np.fromfile(path, dtype=np.float32).reshape(-1, 5)[:, :3].astype(np.float64)
 
 
 def box_bottom_corners(records: list[dict]) -> np.ndarray:
-    """``(n, 4, 2)`` world ``X, Y`` of the bottom corners of ``sample_annotation`` records, in the devkit's
-    order: ``Box(translation, size, Quaternion(rotation)).bottom_corners()[:2].T``, vectorised over the boxes
-    with pyquaternion's and the devkit's arithmetic (the same sums in the same order: bit-identical).
+    """``(n, 4, 2)`` world ``X, Y`` of the bottom corners of ``sample_annotation`` records, devkit order.
+
+    The devkit's ``Box(translation, size, Quaternion(rotation)).bottom_corners()[:2].T``, vectorised over the
+    boxes with pyquaternion's and the devkit's arithmetic (the same sums in the same order: bit-identical).
     """
     if not records:
         return np.zeros((0, 4, 2))

@@ -48,8 +48,10 @@ def _signed_area(ring: np.ndarray) -> float:
 
 @dataclass(frozen=True)
 class PolygonRings:
-    """Polygons as flat arrays: every ring's closed coordinate sequence, in shapely's order (per polygon its
-    exterior, then its holes), with ring offsets, ring kinds, polygon bounds and polygon groups (classes).
+    """Polygons as flat arrays: ring coordinates, ring offsets and kinds, polygon bounds and groups.
+
+    Every ring's closed coordinate sequence is in shapely's order (per polygon its exterior, then its holes);
+    groups are the classes.
 
     The rasteriser's view of polygon lists, built once per map (:meth:`from_groups`); a keyframe takes the
     polygons near it (:meth:`near`, :meth:`select`), moves them into its BEV frame (:meth:`transformed`)
@@ -123,11 +125,13 @@ class PolygonRings:
 
     @property
     def num_polygons(self) -> int:
+        """The number of polygons (over all groups)."""
         return len(self.bounds)
 
     def near(self, bounds: Sequence[float]) -> np.ndarray:
-        """Indices (ascending) of the polygons whose bounding box meets the box ``bounds`` = ``(min x, min y,
-        max x, max y)``: what ``shapely.STRtree.query`` returns for a geometry of those bounds.
+        """Indices (ascending) of the polygons whose bounding box meets ``(min x, min y, max x, max y)``.
+
+        What ``shapely.STRtree.query`` returns for a geometry of those ``bounds``.
         """
         x0, y0, x1, y1 = bounds
         b = self.bounds
@@ -173,8 +177,10 @@ class PolygonRings:
         )
 
     def edges(self) -> np.ndarray:
-        """Directed edges ``(n, 4)`` = ``(x0, z0, x1, z1)`` of every ring of >= 4 points, exteriors
-        counter-clockwise and holes clockwise (the same edges as :func:`ring_edges` on the polygons).
+        """Directed edges ``(n, 4)`` = ``(x0, z0, x1, z1)`` of every ring of >= 4 points.
+
+        Exteriors are counter-clockwise and holes clockwise: the same edges as :func:`ring_edges` on the
+        polygons.
         """
         return self._edges()[0]
 
@@ -229,8 +235,9 @@ def ring_edges(geometries: Iterable[BaseGeometry]) -> np.ndarray:
 
 
 def rasterise_edge_sets(edge_sets: Sequence[np.ndarray], grid: BEVGrid) -> np.ndarray:
-    """``(k, h, w)`` bool: for each of ``k`` sets of directed edges ``(n_i, 4)``, the cells of ``grid`` whose
-    winding number is positive (inside the union of the rings), all in one vectorised pass.
+    """``(k, h, w)`` bool: the cells of ``grid`` inside each of ``k`` sets of directed edges ``(n_i, 4)``.
+
+    Inside: a positive winding number (the union of the rings). All sets in one vectorised pass.
     """
     h, w = grid.shape
     out = np.zeros((len(edge_sets), h, w), dtype=bool)
@@ -257,8 +264,10 @@ def winding_numbers_of_sets(edge_sets: Sequence[np.ndarray], grid: BEVGrid) -> n
 
 
 def _row_crossings(edge_sets: Sequence[np.ndarray], grid: BEVGrid) -> tuple[np.ndarray, np.ndarray]:
-    """The cell rows that edges cross (``set * h + row``, ascending) and, per such row, ``(w + 1,)`` int32
-    crossing signs at the first column right of each crossing (a row no edge crosses has winding 0).
+    """The cell rows that edges cross and the crossing signs of each such row.
+
+    Rows are numbered ``set * h + row``, ascending; per row, ``(w + 1,)`` int32 crossing signs at the first
+    column right of each crossing (a row no edge crosses has winding 0).
     """
     h, w = grid.shape
     used = [i for i, e in enumerate(edge_sets) if len(e)]  # sets without edges stay 0
@@ -306,8 +315,9 @@ def rasterise_polygons(geometries: Iterable[BaseGeometry], grid: BEVGrid) -> np.
 
 
 def quad_edges(corners: np.ndarray) -> np.ndarray:
-    """Directed edges ``(4 n, 4)`` of simple quadrilaterals ``corners`` ``(n, 4, 2)`` (BEV ``x, z``), each
-    turned counter-clockwise (positive signed area in the x-z plane).
+    """Directed edges ``(4 n, 4)`` of simple quadrilaterals ``corners`` ``(n, 4, 2)`` (BEV ``x, z``).
+
+    Each quad is turned counter-clockwise (positive signed area in the x-z plane).
     """
     corners = np.asarray(corners, dtype=np.float64).reshape(-1, 4, 2)
     x, z = corners[..., 0], corners[..., 1]
@@ -325,8 +335,7 @@ def quad_edge_sets(corners: np.ndarray, labels: np.ndarray, num_sets: int) -> li
 
 
 def rasterise_quads(corners: np.ndarray, grid: BEVGrid) -> np.ndarray:
-    """``(h, w)`` bool union of simple quadrilaterals ``corners`` ``(n, 4, 2)`` (BEV ``x, z``), e.g. box
-    footprints.
+    """``(h, w)`` bool union of simple quadrilaterals ``corners`` ``(n, 4, 2)`` (BEV ``x, z``), e.g. boxes.
 
     Equivalent to :func:`rasterise_polygons` on the quads, without building shapely objects.
     """

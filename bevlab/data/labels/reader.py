@@ -77,6 +77,20 @@ class LabelReader:
         grid: BEVGrid,
         layout: LabelLayout = NUSCENES_LAYOUT,
     ) -> None:
+        """Read the labels of ``folder`` as the channels of a class setting.
+
+        Args:
+            folder: the label folder.
+            fmt: ``bevlab`` (``bevlab prepare``) or ``pon`` (PON's generator).
+            static: the static classes, in channel order.
+            objects: the object classes, after them.
+            occlusion: whether an ``occlusion`` channel comes last.
+            grid: the labels' BEV grid.
+            layout: the dataset's classes and bits.
+
+        Raises:
+            ConfigError: a class the folder's format does not hold, or not of ``layout``'s dataset.
+        """
         check_label_classes(fmt, static, objects, occlusion, layout, folder)
         self.folder, self.fmt, self.grid, self.layout = Path(folder), fmt, grid, layout
         self.static, self.objects, self.occlusion = tuple(static), tuple(objects), occlusion
@@ -116,6 +130,11 @@ class LabelReader:
         }
 
     def path(self, token: str) -> Path:
+        """The file that holds the static labels and masks of label key ``token``.
+
+        Raises:
+            DataError: ``token`` cannot name a file inside the folder (``../x``, absolute, NUL).
+        """
         file_key(token, source=self.folder, field="label key (a token of the dataset)")
         return self.folder / (f"{token}.png" if self.fmt == "pon" else f"{BEVLAB_DIR}/{token}.png")
 

@@ -1,5 +1,4 @@
-"""Labels of one camera keyframe from plain geometry (no dataset API): both label files (docs/protocol.md,
-"Labels").
+"""Both label files of one camera keyframe from plain geometry, no dataset API (docs/protocol.md, "Labels").
 
 Inputs are in the world frame (a ground frame whose plane z = 0 is the road); the labels are on the camera's
 own BEV grid, reached with PON's affine map :func:`bevlab.geometry.ground2d_from_bev` (rows x, y of
@@ -70,9 +69,7 @@ class CameraLabels:
         return encode_bits(np.stack([*masks, ignore]))
 
     def bevlab_file(self) -> np.ndarray:
-        """bevlab's static uint16 label: bits ``0 ..`` ``layout.static_classes``, 6 FOV, 7 FOV & occluded,
-        8 unmapped.
-        """
+        """The bevlab file, uint16: bits 0.. the static classes, 6 FOV, 7 FOV & occluded, 8 unmapped."""
         masks = [self.static[c] for c in self.layout.static_classes]
         empty = np.zeros(self.fov.shape, dtype=bool)
         masks += [empty] * (BIT_FOV - len(masks))
@@ -94,9 +91,10 @@ def bev_patch_world(world_from_cam: np.ndarray, grid: BEVGrid, margin: float = 1
 
 
 def _in_front(points_world: np.ndarray, world_from_cam: np.ndarray, margin: float = 1.0) -> np.ndarray:
-    """The points less than ``margin`` metres behind the camera plane or in front of it (the occlusion mask
-    ignores points behind the camera: leaving those out first only saves transforming them; each kept point
-    is transformed exactly as before, row by row).
+    """The points less than ``margin`` metres behind the camera plane or in front of it.
+
+    The occlusion mask ignores points behind the camera: leaving those out first only saves transforming
+    them; each kept point is transformed exactly as before, row by row.
     """
     forward, centre = world_from_cam[:3, 2], world_from_cam[:3, 3]
     return points_world[points_world @ forward - centre @ forward > -margin]

@@ -1,5 +1,4 @@
-"""Visibility masks on the BEV grid: PON's horizontal FOV, the true FOV, and LiDAR occlusion
-(docs/protocol.md, "Labels").
+"""Visibility masks on the BEV grid: PON's horizontal FOV, the true FOV, LiDAR occlusion (docs/protocol.md).
 
 All masks are ``(h, w)`` bool arrays on a :class:`~bevlab.geometry.BEVGrid` in the camera's own BEV frame
 (x right, z forward), row 0 nearest. numpy only (label generation does not import torch).
@@ -34,9 +33,10 @@ def _horizontal_fov(fu: float, cu: float, image_width: int, grid: BEVGrid) -> np
 def true_fov_mask(
     intrinsics: np.ndarray, world_from_cam: np.ndarray, image_hw: tuple[int, int], grid: BEVGrid
 ) -> np.ndarray:
-    """The FOV of docs/protocol.md ("Frames and grid"): the cell's ground point is in front of the camera
-    (depth > 0.1 m) and projects into the image of size ``image_hw`` = (H, W). The grid is the camera's own
-    BEV frame.
+    """``(h, w)`` bool FOV of docs/protocol.md ("Frames and grid") on the camera's own BEV grid.
+
+    A cell is in it when its ground point is in front of the camera (depth > 0.1 m) and projects into the
+    image of size ``image_hw`` = (H, W).
     """
     h = img_from_bev(np.asarray(intrinsics, dtype=np.float64), np.asarray(world_from_cam, dtype=np.float64))
     return fov_mask(h, grid, image_hw)

@@ -32,8 +32,13 @@ def official_split(version: str) -> dict[str, list[str]]:
 
 
 def synthetic_split(dataroot: str | Path, version: str) -> dict[str, list[str]]:
-    """The split file the synthetic generator wrote (``<dataroot>/<version>/bevlab_split.json``): ``train``,
-    ``val`` and, when the world has one, ``test``.
+    """The split file the synthetic generator wrote (``<dataroot>/<version>/bevlab_split.json``).
+
+    Returns:
+        ``train``, ``val`` and, when the world has one, ``test`` scene names.
+
+    Raises:
+        ValueError: the file is missing or lacks ``train`` or ``val``.
     """
     path = Path(dataroot) / version / SYNTHETIC_SPLIT_FILE
     if not path.is_file():
