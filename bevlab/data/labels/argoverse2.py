@@ -28,7 +28,7 @@ from bevlab.data.labels.folder import (
     PrepareReport,
     SceneResult,
     check_options,
-    finish_label_folder,
+    finish_prepare,
     open_label_folder,
     run_scenes,
     write_or_keep,
@@ -82,8 +82,13 @@ def list_logs(split_dir: Path) -> list[str]:
 
 
 def log_frames(split_dir: str | Path, log_id: str, camera: str, every: int = 1) -> list[Av2Frame]:
-    """Every ``every``-th LiDAR sweep of a log that av2's ``SynchronizationDB`` pairs with a ``camera`` image
-    (within half a camera period), in time order.
+    """Every ``every``-th LiDAR sweep of a log that has a synchronised ``camera`` image, in time order.
+
+    av2's ``SynchronizationDB`` pairs a sweep with the camera image within half a camera period; a sweep
+    without one is left out.
+
+    Raises:
+        ValueError: the log has no LiDAR sweeps.
     """
     from av2.utils.synchronization_database import SynchronizationDB
 
@@ -120,6 +125,17 @@ class Av2Log:
     """The geometry and annotations of one log (``<split_dir>/<log_id>``), read with av2's loaders once."""
 
     def __init__(self, split_dir: str | Path, log_id: str, camera: str) -> None:
+        """Read the log's calibration of ``camera`` and its ego poses (maps and annotations: on first use).
+
+        Args:
+            split_dir: the split folder holding the log (``<root>/train``, ...).
+            log_id: the log's folder name.
+            camera: the camera whose frames are labelled (e.g. ``ring_front_center``).
+
+        Raises:
+            DataError: a calibration or pose file is missing or holds a broken value.
+            ConfigError: the log has no ``camera``.
+        """
         from av2.geometry.camera.pinhole_camera import PinholeCamera
         from av2.utils.io import read_city_SE3_ego, read_feather
 
@@ -207,14 +223,17 @@ class Av2Log:
         return float(city_from_ego[2, 3] - ground)
 
     def city_from_ground(self, timestamp_ns: int) -> np.ndarray:
-        """``(4, 4)``: the ground frame of a frame -> city. It is the ego frame at ``timestamp_ns`` moved down
-        its z axis by :meth:`ego_height`, so that its plane z = 0 is the road under the ego (docs/protocol.md
-        asks for the reference ego frame; av2's ego origin is the rear axle, above the road).
+        """``(4, 4)`` float64: the ground frame of the frame at ``timestamp_ns`` -> city.
+
+        It is the ego frame at ``timestamp_ns`` moved down its z axis by :meth:`ego_height`, so that its plane
+        z = 0 is the road under the ego (docs/protocol.md asks for the reference ego frame; av2's ego origin
+        is the rear axle, above the road).
         """
         city_from_ego = self.city_from_ego(timestamp_ns)
         return city_from_ego @ _translation_z(-self.ego_height(city_from_ego))
 
     def city_from_cam(self, timestamp_ns: int) -> np.ndarray:
+        """``(4, 4)`` float64 pose of the camera in the city frame at a sensor timestamp (ns)."""
         return self.city_from_ego(timestamp_ns) @ self.ego_from_cam
 
     # labels inputs
@@ -260,8 +279,9 @@ class Av2Log:
         }
 
     def cuboids(self, lidar_ts: int) -> tuple[np.ndarray, list[str | None]]:
-        """Bottom corners ``(n, 4, 3)`` (ego frame at ``lidar_ts``) and PON class (or ``None``) of each
-        cuboid annotated at a sweep.
+        """Bottom corners ``(n, 4, 3)`` and PON class (or ``None``) of each cuboid annotated at a sweep.
+
+        The corners are in the ego frame at ``lidar_ts`` (metres); a sweep without annotations has none.
         """
         return self._annotations.get(int(lidar_ts), (np.zeros((0, 4, 3)), []))
 
@@ -306,6 +326,7 @@ class Av2Log:
         }
 
     def render(self, frame: Av2Frame, grid: BEVGrid) -> CameraLabels:
+        """Both label files' content of ``frame`` on ``grid`` (the camera's own BEV frame)."""
         keyframe = self.camera_frame(frame)
         return render_camera_labels(
             keyframe, self.static_polygons(frame, keyframe.world_from_cam, grid), grid, ARGOVERSE2_LAYOUT
@@ -320,8 +341,10 @@ def transform_polygons(polygons: Sequence[shapely.Polygon], b_from_a: np.ndarray
 
 
 def bottom_corners_ego(rows) -> np.ndarray:
-    """``(n, 4, 3)`` bottom corners of av2 cuboid rows (``qw..qz``, ``tx_m..tz_m``, ``length_m`` along the
-    object's x, ``width_m`` along y, ``height_m``), in the frame the rows are given in, in ring order.
+    """``(n, 4, 3)`` bottom corners of av2 cuboid rows, in ring order, in the frame the rows are given in.
+
+    A row holds ``qw..qz``, ``tx_m..tz_m``, ``length_m`` along the object's x, ``width_m`` along y and
+    ``height_m`` (metres).
     """
     from bevlab.geometry import quaternion_to_matrix
 
@@ -456,18 +479,7 @@ def prepare_argoverse2(
 
     job = _Job(str(split_dir.resolve()), str(out), camera, grid, overwrite, every)
     results = run_scenes(process_log, names, job, workers, progress, f"argoverse2 {split}", unit="logs")
-    finish_label_folder(out, manifest, names, results)
-    tokens = [t for r in results for t in r.tokens]
-    report = PrepareReport(
-        out,
-        len(names),
-        len(tokens),
-        sum(r.written for r in results),
-        sum(r.kept for r in results),
-        time.perf_counter() - start,
-        tokens,
-        skipped=sum(r.skipped for r in results),
-    )
+    report = finish_prepare(out, manifest, names, results, start)
     if report.skipped:
         log.warning(
             "%d of %d LiDAR sweeps (every %d) have no synchronised %s image: left out",
@@ -476,7 +488,7 @@ def prepare_argoverse2(
             every,
             camera,
         )
-    if not tokens:
+    if not report.tokens:
         raise ValueError(
             f"no frame labelled: none of the LiDAR sweeps of {len(names)} logs in {split_dir} has a "
             f"synchronised {camera} image (sensors/cameras/{camera}/<timestamp>.jpg)"
@@ -485,7 +497,7 @@ def prepare_argoverse2(
         from bevlab.data.labels.check import render_checks  # matplotlib and torch: only for --check
 
         report.check_files = render_checks(
-            check_frames(split_dir, tokens), out, check, grid, ARGOVERSE2_LAYOUT
+            check_frames(split_dir, report.tokens), out, check, grid, ARGOVERSE2_LAYOUT
         )
     return report
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 import logging
 import multiprocessing as mp
 import sys
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -54,20 +55,33 @@ class SceneResult:
 
 @dataclass
 class PrepareReport:
+    """What one ``bevlab prepare`` run did (the CLI prints it)."""
+
     out: Path
+    """The label folder."""
     scenes: int
+    """Scenes (logs) labelled by this run."""
     samples: int
+    """Camera frames labelled (written or kept)."""
     written: int
+    """Frames whose label files were rendered and written."""
     kept: int
+    """Frames whose valid label files were kept."""
     seconds: float
+    """Wall time of the run."""
     tokens: list[str]
+    """The label keys of the frames, by scene."""
     check_files: list[Path] = field(default_factory=list)
+    """The ``--check`` renders."""
     skipped: int = 0
+    """Frames left out (Argoverse 2: LiDAR sweeps without a synchronised image)."""
 
 
 def label_paths(out: str | Path, key: str) -> tuple[Path, Path]:
-    """The PON file and the bevlab file of label ``key`` in folder ``out``; a key from the dataset that would
-    leave the folder (``../x``, absolute, NUL) is a :class:`~bevlab.errors.DataError`.
+    """The PON file and the bevlab file of label ``key`` in folder ``out``.
+
+    Raises:
+        DataError: a key from the dataset that would leave the folder (``../x``, absolute, NUL).
     """
     out = Path(out)
     file_key(key, source=out, field="label key (a token of the dataset)")
@@ -88,8 +102,10 @@ def write_or_keep(
     camera: str,
     layout: LabelLayout,
 ) -> None:
-    """Keep both files of ``key`` when they decode to labels of the grid's size (unless ``overwrite``), else
-    ``render()`` and write them atomically; count the frame into ``result`` either way.
+    """Keep both label files of ``key``, or render and write them; count the frame into ``result``.
+
+    The files are kept when they decode to labels of the grid's size (unless ``overwrite``); otherwise
+    ``render()`` makes them and they are written atomically.
     """
     paths = label_paths(out, key)
     labels = None if overwrite else [try_read_label(p, grid.shape) for p in paths]
@@ -165,9 +181,9 @@ def run_scenes(
     description: str,
     unit: str = "scenes",
 ) -> list[SceneResult]:
-    """``process(name, job)`` for every scene, over ``workers`` forked processes (``process`` must be a
-    module-level function and ``job`` picklable), with a rich progress bar; results sorted by scene.
+    """``process(name, job)`` for every scene, over ``workers`` forked processes, with a progress bar.
 
+    ``process`` must be a module-level function and ``job`` picklable; the results are sorted by scene.
     torch, when the caller imported it, runs single-threaded meanwhile: extra threads only contend (100x
     slower on a loaded machine). Label generation itself is numpy only.
     """
@@ -221,6 +237,35 @@ def finish_label_folder(out: Path, manifest: Manifest, names: Sequence[str], res
     manifest.write(out)
 
 
+def finish_prepare(
+    out: Path, manifest: Manifest, names: Sequence[str], results: Sequence[SceneResult], start: float
+) -> PrepareReport:
+    """The end of a ``bevlab prepare`` run: finish the folder (:func:`finish_label_folder`) and report it.
+
+    Args:
+        out: the label folder.
+        manifest: its manifest (marked complete and written here).
+        names: the scenes (logs) of this run.
+        results: what labelling each of them did.
+        start: :func:`time.perf_counter` when the run began (the report's ``seconds`` count from it).
+
+    Returns:
+        The run's counts over ``results`` (``check_files`` empty: the caller renders them).
+    """
+    finish_label_folder(out, manifest, names, results)
+    tokens = [t for r in results for t in r.tokens]
+    return PrepareReport(
+        out,
+        len(names),
+        len(tokens),
+        sum(r.written for r in results),
+        sum(r.kept for r in results),
+        time.perf_counter() - start,
+        tokens,
+        skipped=sum(r.skipped for r in results),
+    )
+
+
 def check_options(workers: int, check: int) -> None:
     if workers < 1:
         raise ConfigError(f"must be >= 1, got {workers}", field="workers")
@@ -242,6 +287,7 @@ __all__ = [
     "PrepareReport",
     "SceneResult",
     "finish_label_folder",
+    "finish_prepare",
     "label_paths",
     "open_label_folder",
     "read_camera_labels",

@@ -26,7 +26,7 @@ from bevlab.data.labels.folder import (
     PrepareReport,
     SceneResult,
     check_options,
-    finish_label_folder,
+    finish_prepare,
     open_label_folder,
     read_camera_labels,
     run_scenes,
@@ -86,8 +86,13 @@ def lidar_points_world(nusc, lidar_sd: dict) -> np.ndarray:
 
 
 def camera_keyframe(nusc, cam_sd: dict, lidar_world: np.ndarray) -> CameraKeyframe:
-    """The :class:`CameraKeyframe` of one camera keyframe sample_data: calibration, pose, box footprints
-    (the boxes of its sample's annotations, as ``NuScenes.get_boxes`` gives them for a keyframe), LiDAR.
+    """The :class:`CameraKeyframe` of one camera keyframe sample_data: calibration, pose, boxes, LiDAR.
+
+    The box footprints are those of its sample's annotations, as ``NuScenes.get_boxes`` gives them for a
+    keyframe; ``lidar_world`` is passed through.
+
+    Raises:
+        DataError: a record it needs is missing or broken (the error names it).
     """
     referrer = f"sample_data {cam_sd['token']!r}"
     calib_token = sample_data_field(nusc, cam_sd, "calibrated_sensor_token")
@@ -109,9 +114,13 @@ def camera_keyframe(nusc, cam_sd: dict, lidar_world: np.ndarray) -> CameraKeyfra
 
 
 def _box_footprints(nusc, records: list[dict]) -> np.ndarray:
-    """``(n, 4, 2)`` :func:`box_bottom_corners` of annotation records; a record whose translation, size or
-    rotation is missing, of the wrong length or not finite is a :class:`DataError` naming it. The records are
-    converted once; only a failure looks for the record that caused it.
+    """``(n, 4, 2)`` :func:`box_bottom_corners` of annotation records.
+
+    The records are converted once; only a failure looks for the record that caused it.
+
+    Raises:
+        DataError: a record's translation, size or rotation is missing, of the wrong length or not finite
+            (the error names the record).
     """
     try:
         with np.errstate(invalid="ignore"):  # a NaN field is reported below, by its record
@@ -285,21 +294,11 @@ def prepare_nuscenes(
         _maps_for(loc, job)
 
     results = run_scenes(process_scene, names, job, workers, progress, version)
-    finish_label_folder(out, manifest, names, results)
-    tokens = [t for r in results for t in r.tokens]
-    report = PrepareReport(
-        out,
-        len(names),
-        len(tokens),
-        sum(r.written for r in results),
-        sum(r.kept for r in results),
-        time.perf_counter() - start,
-        tokens,
-    )
+    report = finish_prepare(out, manifest, names, results, start)
     if check:
         from bevlab.data.labels.check import render_checks  # matplotlib and torch: only for --check
 
-        report.check_files = render_checks(check_frames(nusc, tokens), out, check, grid)
+        report.check_files = render_checks(check_frames(nusc, report.tokens), out, check, grid)
     return report
 
 
