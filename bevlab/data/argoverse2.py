@@ -14,7 +14,7 @@ from __future__ import annotations
 import logging
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Literal
+from typing import Any
 
 from bevlab.data.clip_datamodule import ClipDataModule, check_label_manifest, resolve_classes
 from bevlab.data.clip_dataset import ClipDataset, FrameRecord
@@ -78,15 +78,13 @@ class Argoverse2DataModule(ClipDataModule):
         test_logs: only these test log ids (default: every log of the test labels).
         camera: the camera of the clips (portrait ``ring_front_center`` by default).
         image_size: (H, W) the images are resized to (K scaled to match); portrait like the camera.
-        train_num_frames, train_ref_index, train_gap, eval_num_frames, eval_ref_index, eval_gap: the clips, as
-            in :class:`~bevlab.data.NuScenesDataModule`; gaps count labelled frames (``every`` LiDAR sweeps
-            apart: with the default ``--every 5``, 0.5 s like nuScenes keyframes).
-        image_label_stride: image-level labels are at ``image_size / stride`` (rounded up).
         classes: ``static`` (drivable_area, ped_crossing, lane + occlusion), ``static_object`` (PON's
             Argoverse classes: drivable_area + 7 objects) or a list of names (static classes, objects,
             occlusion).
-        batch_size, num_workers, pin_memory, augment, jitter, on_bad_sample: as in
-            :class:`~bevlab.data.NuScenesDataModule`.
+        **kwargs: the clip, loader and augmentation options (``train_num_frames``, ``train_gap``,
+            ``batch_size``, ``on_bad_sample``, ...) of :class:`~bevlab.data.clip_datamodule.ClipDataModule`;
+            gaps count labelled frames (0.5 s apart with ``bevlab prepare argoverse2``'s default
+            ``--every 5``).
     """
 
     layout = ARGOVERSE2_LAYOUT
@@ -100,38 +98,15 @@ class Argoverse2DataModule(ClipDataModule):
         test_logs: list[str] | None = None,
         camera: str = "ring_front_center",
         image_size: tuple[int, int] = (128, 96),
-        train_num_frames: int = 4,
-        train_ref_index: int = 1,
-        train_gap: tuple[int, int] = (1, 3),
-        eval_num_frames: int = 5,
-        eval_ref_index: int = 1,
-        eval_gap: tuple[int, int] = (3, 3),
-        image_label_stride: int = 4,
         classes: str | list[str] = "static",
-        batch_size: int = 2,
-        num_workers: int = 0,
-        pin_memory: bool = False,
-        augment: bool = True,
-        jitter: tuple[float, float, float, float] = (0.3, 0.3, 0.3, 0.05),
-        on_bad_sample: Literal["fail", "skip"] = "fail",
+        **kwargs: Any,
     ) -> None:
-        super().__init__(
-            image_size=image_size,
-            train_num_frames=train_num_frames,
-            train_ref_index=train_ref_index,
-            train_gap=train_gap,
-            eval_num_frames=eval_num_frames,
-            eval_ref_index=eval_ref_index,
-            eval_gap=eval_gap,
-            image_label_stride=image_label_stride,
-            batch_size=batch_size,
-            num_workers=num_workers,
-            pin_memory=pin_memory,
-            augment=augment,
-            jitter=jitter,
-            on_bad_sample=on_bad_sample,
-        )
-        self.save_hyperparameters()
+        """Check the options; nothing is read from disk until ``prepare_data`` or ``setup``.
+
+        Raises:
+            ConfigError: an option is invalid (it names the option).
+        """
+        super().__init__(image_size=image_size, **kwargs)
         from bevlab.data.labels.argoverse2 import CAMERAS
 
         if camera not in CAMERAS:
@@ -151,12 +126,14 @@ class Argoverse2DataModule(ClipDataModule):
     # data on disk
     @property
     def is_default_synthetic(self) -> bool:
+        """Whether ``root`` is the built-in synthetic world (which ``prepare_data`` may generate)."""
         return self.root == data_path(DEFAULT_ROOT)
 
     def prepare_data(self) -> None:
-        """Generate the built-in synthetic world and its labels when they are the default and missing (the
-        trainer calls this on one process per node, the ``bevlab`` CLI before it builds the model; runs
-        sharing the data home wait for each other).
+        """Generate the built-in synthetic world and its labels when they are the default and missing.
+
+        The trainer calls this on one process per node, the ``bevlab`` CLI before it builds the model; runs
+        sharing the data home wait for each other. Any other root is left alone.
         """
         if not self.is_default_synthetic or self._synthetic_ready():
             return
@@ -192,9 +169,11 @@ class Argoverse2DataModule(ClipDataModule):
         return {"train", "val"} <= set(on_disk) and all(self._labels_complete(s) for s in on_disk)
 
     def _require_data(self) -> None:
-        """``setup`` and ``class_frequencies`` read what exists and never generate: the built-in world before
-        ``prepare_data`` made it, or a relative root that is only in the working directory, is a
-        :class:`DataError` saying what to do.
+        """Check that the data ``setup`` and ``class_frequencies`` read exists (they never generate it).
+
+        Raises:
+            DataError: the built-in world before ``prepare_data`` made it, or a relative root that is only in
+                the working directory; the error says what to do.
         """
         if self.is_default_synthetic and not self._synthetic_ready():
             synth = DEFAULT_SYNTH
@@ -250,6 +229,13 @@ class Argoverse2DataModule(ClipDataModule):
 
     # datasets
     def setup(self, stage: str | None = None) -> None:
+        """Index the labelled frames of each split and build its :class:`ClipDataset` (once, for every stage).
+
+        Raises:
+            DataError: a split folder, label folder or label file is missing, or a log has no labelled frame
+                (the error names the ``bevlab prepare argoverse2`` command that makes them).
+            ConfigError: a chosen log id is not labelled.
+        """
         if self._datasets:
             return
         self._require_data()
@@ -292,8 +278,9 @@ class Argoverse2DataModule(ClipDataModule):
         )
 
     def has_test_split(self) -> bool:
-        """Whether the test stage has its own logs (a labelled ``test`` folder, or ``test_logs``), rather than
-        reporting the val split.
+        """Whether the test stage has logs of its own rather than being the val split.
+
+        It has them with a labelled ``test`` folder (a manifest in ``<labels>/test``) or ``test_logs``.
         """
         return self.logs["test"] is not None or read_manifest(self.labels_dir / "test") is not None
 
@@ -302,8 +289,9 @@ class Argoverse2DataModule(ClipDataModule):
 
     # statistics
     def class_frequencies(self) -> dict[str, float]:
-        """Positive fraction of each of ``class_names`` on the training logs (for focal-loss alpha), from the
-        train label folder's ``stats.json``.
+        """Positive fraction of each of ``class_names`` on the training logs (for focal-loss alpha).
+
+        Read from the train label folder's ``stats.json`` (computed once, then cached).
         """
         if self._frequencies is None:
             self._require_data()

@@ -81,8 +81,23 @@ def check_label_manifest(
     command: str,
     layout: LabelLayout = NUSCENES_LAYOUT,
 ) -> Manifest:
-    """The manifest of a ``bevlab prepare`` folder, checked against what a data module reads from it; errors
-    name the folder and end with the ``command`` that makes fitting labels.
+    """The manifest of a ``bevlab prepare`` folder, checked against what a data module reads from it.
+
+    Args:
+        folder: the label folder.
+        dataset: the dataset it must have been made from (``nuscenes``, ``argoverse2``).
+        version: the dataset version (nuScenes table folder) or split (Argoverse 2) it must hold.
+        grid: the BEV grid the labels must have.
+        camera: a camera the labels must hold.
+        command: the ``bevlab prepare`` command line that makes fitting labels (ends each error's hint).
+        layout: the class layout whose file formats the labels must have.
+
+    Returns:
+        The manifest (an incomplete one only logs a warning: missing files are errors later).
+
+    Raises:
+        DataError: no manifest, or one made for another dataset, version, generator version, grid, format or
+            camera; the error names the folder.
     """
     manifest = read_manifest(folder)
     path = folder / MANIFEST
@@ -117,8 +132,37 @@ def check_label_manifest(
 
 
 class ClipDataModule(BEVDataModule, metaclass=ABCMeta):
-    """Shared options and loaders of the clip data modules (see :class:`~bevlab.data.NuScenesDataModule` for
-    the meaning of each option).
+    """Options and loaders shared by the clip data modules (nuScenes, Argoverse 2).
+
+    The clip options below are declared here only: a subclass declares its own options, ``image_size`` (the
+    default is the dataset's) and ``classes``, and forwards the rest with ``**kwargs``. jsonargparse follows
+    that forwarding, so ``bevlab fit --data.help <subclass>`` and ``--print_config`` list these options with
+    the help below.
+
+    Clips are ``num_frames`` labelled frames of one camera around a reference frame; gaps count labelled
+    frames: nuScenes keyframes (2 Hz), Argoverse 2 frames ``every`` LiDAR sweeps apart (``bevlab prepare
+    argoverse2 --every``, default 5: also 2 Hz). See :mod:`bevlab.data.clip_sampler`.
+
+    Args:
+        image_size: (H, W) the images are resized to (K scaled to match); each side in 8..8192.
+        train_num_frames: frames of a training clip (paper: 4).
+        train_ref_index: index of the reference frame in a training clip, 0 the oldest, -1 the newest (paper:
+            1, one past frame).
+        train_gap: (min, max) labelled frames between consecutive training frames, drawn per interval (paper:
+            1-3).
+        eval_num_frames: frames of a validation/test clip (paper: 5).
+        eval_ref_index: index of the reference frame in an evaluation clip (paper: 1; -1: the online
+            setting).
+        eval_gap: (min, max) gap of evaluation clips; keep min == max for deterministic evaluation (paper: 3).
+        image_label_stride: image-level labels are at ``image_size / stride`` (rounded up); 1..64.
+        batch_size: clips per batch.
+        num_workers: DataLoader worker processes (0: load in the main process).
+        pin_memory: pin batches in page-locked memory (for GPU training).
+        augment: photometric jitter of training clips, identical for all frames of a clip (kornia).
+        jitter: (brightness, contrast, saturation, hue) strengths of that jitter.
+        on_bad_sample: a sample whose image or label file is missing or does not decode: ``fail`` stops the
+            run with the file's name; ``skip`` replaces it by the next good sample with a warning, and the
+            ``bevlab.callbacks.SkippedSamples`` callback prints the epoch's count at its end (docs/data.md).
     """
 
     layout: LabelLayout = NUSCENES_LAYOUT
@@ -127,21 +171,30 @@ class ClipDataModule(BEVDataModule, metaclass=ABCMeta):
         self,
         *,
         image_size: tuple[int, int],
-        train_num_frames: int,
-        train_ref_index: int,
-        train_gap: tuple[int, int],
-        eval_num_frames: int,
-        eval_ref_index: int,
-        eval_gap: tuple[int, int],
-        image_label_stride: int,
-        batch_size: int,
-        num_workers: int,
-        pin_memory: bool,
-        augment: bool,
-        jitter: tuple[float, float, float, float],
+        train_num_frames: int = 4,
+        train_ref_index: int = 1,
+        train_gap: tuple[int, int] = (1, 3),
+        eval_num_frames: int = 5,
+        eval_ref_index: int = 1,
+        eval_gap: tuple[int, int] = (3, 3),
+        image_label_stride: int = 4,
+        batch_size: int = 2,
+        num_workers: int = 0,
+        pin_memory: bool = False,
+        augment: bool = True,
+        jitter: tuple[float, float, float, float] = (0.3, 0.3, 0.3, 0.05),
         on_bad_sample: BadSamplePolicy = "fail",
     ) -> None:
+        """Check the clip options and save every init argument (the subclass's too) as hyperparameters.
+
+        Raises:
+            ConfigError: an option is out of range (it names the option).
+        """
         super().__init__()
+        # here, not in each subclass: Lightning collects the init args of every __init__ frame up the chain,
+        # so options a subclass forwards in **kwargs are saved with their defaults too (a checkpoint's
+        # datamodule_hyper_parameters rebuild the data module, bevlab.inference.checkpoint)
+        self.save_hyperparameters()
         if on_bad_sample not in ("fail", "skip"):
             raise ConfigError(f"must be fail or skip, got {on_bad_sample!r}", field="on_bad_sample")
         self.on_bad_sample = on_bad_sample
@@ -175,8 +228,9 @@ class ClipDataModule(BEVDataModule, metaclass=ABCMeta):
 
     @abstractmethod
     def setup(self, stage: str | None = None) -> None:
-        """Index the frames and fill ``self._datasets`` (``train``, ``val``, ``test``: :class:`ClipDataset`;
-        ``test`` may be the same object as ``val`` when the data has no separate test scenes).
+        """Index the frames and fill ``self._datasets`` (``train``, ``val``, ``test``: :class:`ClipDataset`).
+
+        ``test`` may be the same object as ``val`` when the data has no separate test scenes.
         """
 
     @abstractmethod
@@ -205,8 +259,9 @@ class ClipDataModule(BEVDataModule, metaclass=ABCMeta):
         return list(self.dataset(stage).scenes)
 
     def split_description(self, stage: str) -> str:
-        """``test (NuScenesDataModule, split=synthetic: 5 scenes)``; a test stage that is the val split says
-        ``test = val (...)``.
+        """What a stage's data is, e.g. ``test (NuScenesDataModule, split=synthetic: 5 scenes)``.
+
+        A test stage that is the val split says ``test = val (...)``.
         """
         scenes = self.stage_scenes(stage)
         shared = stage == "test" and self.dataset("test") is self.dataset("val")
@@ -215,13 +270,13 @@ class ClipDataModule(BEVDataModule, metaclass=ABCMeta):
         return f"{name} ({details}: {len(scenes)} scene{'s' * (len(scenes) != 1)})"
 
     def _split_details(self) -> list[str]:
-        """Words that identify the data of the splits (dataset version, split name), for
-        :meth:`split_description`.
-        """
+        """Words that identify the data of the splits (dataset version, split name): see split_description."""
         return []
 
     def _loader(self, stage: str, shuffle: bool) -> DataLoader:
-        """Training: shuffled by (torch's seed, epoch), so that resuming at an epoch continues with the same
+        """The DataLoader of a stage's clips.
+
+        Training: shuffled by (torch's seed, epoch), so that resuming at an epoch continues with the same
         data; evaluation: in scene order, each clip once over all processes (see
         :mod:`bevlab.data.distributed`).
         """
@@ -245,9 +300,11 @@ class ClipDataModule(BEVDataModule, metaclass=ABCMeta):
         return None if trainer is None else int(trainer.current_epoch)
 
     def train_dataloader(self) -> DataLoader:
+        """The training clips, shuffled per epoch (the same order again when a run resumes at that epoch)."""
         return self._loader("train", shuffle=True)
 
     def val_dataloader(self) -> DataLoader:
+        """The checkpoint-selection clips, in scene order, each once over all processes."""
         return self._loader("val", shuffle=False)
 
     def test_dataloader(self) -> DataLoader:
@@ -260,9 +317,12 @@ class ClipDataModule(BEVDataModule, metaclass=ABCMeta):
 
     # --------------------------------------------------------------------------------------- statistics
     def stats_frequencies(self, labels: Path, scenes: Iterable[str], camera: str) -> dict[str, float]:
-        """Positive fraction of each of ``class_names`` summed over ``scenes`` of a label folder's
-        ``stats.json`` (static classes on visible cells, objects on PON's non-ignored cells, occlusion on FOV
-        cells).
+        """Positive fraction of each of ``class_names`` over ``scenes``, from a label folder's ``stats.json``.
+
+        Static classes count visible cells, objects PON's non-ignored cells, occlusion FOV cells.
+
+        Raises:
+            DataError: ``stats.json`` holds no statistics of these scenes for ``camera``.
         """
         total = total_stats(read_stats(labels), scenes, camera)
         if total.samples == 0:

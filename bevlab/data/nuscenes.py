@@ -12,7 +12,7 @@ from __future__ import annotations
 import logging
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 from bevlab.data.clip_datamodule import ClipDataModule, check_label_manifest, resolve_classes
 from bevlab.data.clip_dataset import ClipDataset, FrameRecord, load_image
@@ -73,8 +73,12 @@ def index_scenes(nusc, camera: str, scenes: Sequence[str]) -> dict[str, list[Fra
 
 
 def hold_out(train: Sequence[str], count: int) -> tuple[list[str], list[str]]:
-    """``(kept, held)``: ``count`` of the ``train`` scene names, evenly spread over their sorted order, held
-    out (deterministic: the same names give the same split).
+    """``(kept, held)``: ``count`` of the ``train`` scene names held out, evenly spread in sorted order.
+
+    Deterministic: the same names give the same split.
+
+    Raises:
+        ConfigError: ``count`` is not in ``1 .. len(train) - 1`` (option ``val_holdout``).
     """
     names = sorted(train)
     if not 0 < count < len(names):
@@ -110,27 +114,14 @@ class NuScenesDataModule(ClipDataModule):
             protocol on nuScenes (docs/data.md, "Splits"); 0: keep the split's val stage.
         camera: the camera of the clips.
         image_size: (H, W) the images are resized to (K scaled to match).
-        train_num_frames: frames of a training clip (paper: 4).
-        train_ref_index: index of the reference frame in a training clip (paper: 1, one past frame).
-        train_gap: (min, max) keyframes between consecutive training frames, drawn per interval (paper: 1-3).
-        eval_num_frames: frames of a validation/test clip (paper: 5).
-        eval_ref_index: index of the reference frame in an evaluation clip (paper: 1).
-        eval_gap: (min, max) gap of evaluation clips; keep min == max for deterministic evaluation (paper: 3).
-        image_label_stride: image-level labels are at ``image_size / stride`` (rounded up).
         classes: ``static`` (6 static classes + occlusion), ``static_object`` (PON's 14) or a list of names
             (channel order: static classes, objects, occlusion).
-        batch_size: clips per batch.
-        num_workers: DataLoader worker processes.
-        pin_memory: pin batches in page-locked memory (for GPU training).
-        augment: photometric jitter of training clips, identical for all frames of a clip (kornia).
-        jitter: (brightness, contrast, saturation, hue) strengths of that jitter.
         label_format: ``auto`` (detect), ``bevlab`` or ``pon``.
-        on_bad_sample: a sample whose image or label file is missing or does not decode: ``fail`` stops the
-            run with the file's name; ``skip`` replaces it by the next good sample with a warning, and the
-            ``bevlab.callbacks.SkippedSamples`` callback prints the epoch's count at its end (docs/data.md).
         cache_index: keep the camera-keyframe index in the data home (:mod:`bevlab.data.index_cache`), so
             that only the first ``setup`` on a dataroot loads its tables (v1.0-trainval: a minute and several
             GB); a changed table file rebuilds it.
+        **kwargs: the clip, loader and augmentation options (``train_num_frames``, ``train_gap``,
+            ``batch_size``, ``on_bad_sample``, ...) of :class:`~bevlab.data.clip_datamodule.ClipDataModule`.
     """
 
     def __init__(
@@ -145,40 +136,17 @@ class NuScenesDataModule(ClipDataModule):
         val_holdout: int = 0,
         camera: str = "CAM_FRONT",
         image_size: tuple[int, int] = (112, 200),
-        train_num_frames: int = 4,
-        train_ref_index: int = 1,
-        train_gap: tuple[int, int] = (1, 3),
-        eval_num_frames: int = 5,
-        eval_ref_index: int = 1,
-        eval_gap: tuple[int, int] = (3, 3),
-        image_label_stride: int = 4,
         classes: str | list[str] = "static",
-        batch_size: int = 2,
-        num_workers: int = 0,
-        pin_memory: bool = False,
-        augment: bool = True,
-        jitter: tuple[float, float, float, float] = (0.3, 0.3, 0.3, 0.05),
-        on_bad_sample: Literal["fail", "skip"] = "fail",
         label_format: LabelFormat = "auto",
         cache_index: bool = True,
+        **kwargs: Any,
     ) -> None:
-        super().__init__(
-            image_size=image_size,
-            train_num_frames=train_num_frames,
-            train_ref_index=train_ref_index,
-            train_gap=train_gap,
-            eval_num_frames=eval_num_frames,
-            eval_ref_index=eval_ref_index,
-            eval_gap=eval_gap,
-            image_label_stride=image_label_stride,
-            batch_size=batch_size,
-            num_workers=num_workers,
-            pin_memory=pin_memory,
-            augment=augment,
-            jitter=jitter,
-            on_bad_sample=on_bad_sample,
-        )
-        self.save_hyperparameters()
+        """Check the options; nothing is read from disk until ``prepare_data`` or ``setup``.
+
+        Raises:
+            ConfigError: an option is invalid (it names the option).
+        """
+        super().__init__(image_size=image_size, **kwargs)
         if split not in ("auto", "pon", "official", "synthetic"):
             raise ConfigError(f"must be auto, pon, official or synthetic, got {split!r}", field="split")
         if label_format not in ("auto", "bevlab", "pon"):
@@ -206,12 +174,14 @@ class NuScenesDataModule(ClipDataModule):
     # data on disk
     @property
     def is_default_synthetic(self) -> bool:
+        """Whether the dataroot and version are the built-in synthetic world's (``prepare_data`` makes it)."""
         return self.dataroot == data_path(DEFAULT_DATAROOT) and self.version == DEFAULT_VERSION
 
     def prepare_data(self) -> None:
-        """Generate the built-in synthetic world and its labels when they are the default and missing (the
-        trainer calls this on one process per node, the ``bevlab`` CLI before it builds the model; runs
-        sharing the data home wait for each other).
+        """Generate the built-in synthetic world and its labels when they are the default and missing.
+
+        The trainer calls this on one process per node, the ``bevlab`` CLI before it builds the model; runs
+        sharing the data home wait for each other. Any other dataroot is left alone.
         """
         if not self.is_default_synthetic or self._synthetic_ready():
             return
@@ -240,9 +210,11 @@ class NuScenesDataModule(ClipDataModule):
         return (self.dataroot / self.version).is_dir() and self._labels_complete()
 
     def _require_data(self) -> None:
-        """``setup`` and ``class_frequencies`` read what exists and never generate: the built-in world before
-        ``prepare_data`` made it, or a relative dataroot that is only in the working directory, is a
-        :class:`DataError` saying what to do.
+        """Check that the data ``setup`` and ``class_frequencies`` read exists (they never generate it).
+
+        Raises:
+            DataError: the built-in world before ``prepare_data`` made it, or a relative dataroot that is only
+                in the working directory; the error says what to do.
         """
         if self.is_default_synthetic and not self._synthetic_ready():
             raise DataError(
@@ -347,6 +319,16 @@ class NuScenesDataModule(ClipDataModule):
 
     # datasets
     def setup(self, stage: str | None = None) -> None:
+        """Index the camera keyframes of the split and build the :class:`ClipDataset` of each stage (once).
+
+        ``stage`` is unused: every stage is built. The test stage is the val dataset itself when both have the
+        same scenes.
+
+        Raises:
+            DataError: the dataroot, tables, label folder or a label file of a keyframe used is missing or
+                does not fit (the error names the ``bevlab prepare nuscenes`` command that makes labels).
+            ConfigError: the camera is not a sensor of the dataset, or chosen scenes are not in it.
+        """
         if self._datasets:
             return
         self._require_data()
@@ -391,9 +373,11 @@ class NuScenesDataModule(ClipDataModule):
         )
 
     def _camera_index(self) -> tuple[dict[str, list[str]], dict[str, list[FrameRecord]]]:
-        """The split's scenes and their camera keyframes: from the index cache (``bevlab.data.index_cache``)
-        when it holds them, else from the tables (loaded once, then cached). Only this compact index outlives
-        ``setup``: neither the devkit object nor the tables reach the datasets (or the DataLoader workers).
+        """The split's scenes and their camera keyframes.
+
+        They come from the index cache (``bevlab.data.index_cache``) when it holds them, else from the tables
+        (loaded once, then cached). Only this compact index outlives ``setup``: neither the devkit object nor
+        the tables reach the datasets (or the DataLoader workers).
         """
         from bevlab.data.index_cache import CameraIndex, cache_path, read_index, write_index
         from bevlab.data.nuscenes_records import load_nuscenes
