@@ -326,7 +326,7 @@ class Av2Log:
         }
 
     def render(self, frame: Av2Frame, grid: BEVGrid) -> CameraLabels:
-        """Both label files' content of ``frame`` on ``grid`` (the camera's own BEV frame)."""
+        """The label masks of ``frame`` on ``grid`` (the camera's BEV frame); both files come from them."""
         keyframe = self.camera_frame(frame)
         return render_camera_labels(
             keyframe, self.static_polygons(frame, keyframe.world_from_cam, grid), grid, ARGOVERSE2_LAYOUT
