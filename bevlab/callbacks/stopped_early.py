@@ -48,6 +48,15 @@ class StoppedEarlyNotice(Callback):
 
             Console().print(text, style="yellow", highlight=False, soft_wrap=True)  # copy-pasteable
 
+    @staticmethod
+    def _stopped_epoch(trainer: L.Trainer, steps: int) -> int:
+        """The 1-based epoch of the last step (the epoch counter has moved on after a mid-epoch stop)."""
+        batches = trainer.num_training_batches
+        if steps > 0 and isinstance(batches, int | float) and math.isfinite(batches) and batches > 0:
+            per_epoch = max(1, int(batches) // max(1, trainer.accumulate_grad_batches))
+            return math.ceil(steps / per_epoch)
+        return trainer.current_epoch + 1
+
     def notice(self, trainer: L.Trainer) -> str | None:
         """The notice's text, None when training ran every planned step (or planned none)."""
         planned, steps = self._planned, trainer.global_step
@@ -60,7 +69,7 @@ class StoppedEarlyNotice(Callback):
         if planned is None or (steps >= planned and not timed_out):
             return None
         of = f"{steps} of {int(planned)} planned steps" if math.isfinite(planned) else f"{steps} steps"
-        epochs = f"epoch {trainer.current_epoch + 1}" + (
+        epochs = f"epoch {self._stopped_epoch(trainer, steps)}" + (
             f" of {trainer.max_epochs}" if trainer.max_epochs and trainer.max_epochs > 0 else ""
         )
         if timed_out:

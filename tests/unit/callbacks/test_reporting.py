@@ -196,6 +196,8 @@ def test_a_time_guard_that_stops_training_says_so_below_the_table(two_batches, t
     steps, planned = t.global_step, 3 * len(two_batches.train_dataloader())
     assert 0 < steps < planned
     assert f"the max_time guard (0:00:45) stopped training after {steps} of {planned} planned steps" in out
+    per_epoch = len(two_batches.train_dataloader())
+    assert f"(epoch {-(-steps // per_epoch)} of 3)" in out  # the epoch of the last step, not the next one
     assert "The model is under-trained" in out
     last = str(tmp_path / "ckpt" / "last.ckpt")
     resume = f"Continue it: trainer.fit(model, datamodule, ckpt_path='{last}') on a Trainer without max_time"
@@ -217,7 +219,8 @@ def test_a_guard_at_the_start_and_a_callback_that_stops_are_told_too(two_batches
     t = trainer(tmp_path, max_epochs=2, callbacks=[IoUTable(), StopAfterOneStep(), StoppedEarlyNotice()])
     t.fit(tiny(two_batches), two_batches)
     out = _out(capsys)
-    assert "training stopped early (a callback set trainer.should_stop) after 1 of 4 planned steps" in out
+    stopped = "training stopped early (a callback set trainer.should_stop) after 1 of 4 planned steps"
+    assert f"{stopped} (epoch 1 of 2)" in out
     assert "under-trained" in out and "No last.ckpt was saved" in out
     assert out.index("BEV IoU") < out.index("stopped early")  # validation ran before the stop
 
