@@ -2,13 +2,13 @@
 # the built-in synthetic world (generated with its labels into `synthetic` of the data home on first use:
 # $BEVLAB_DATA, default ~/.cache/bevlab; docs/data.md).
 #   bevlab fit --config configs/quickstart.yaml
-# Trains in under 10 minutes on 2 CPU cores (first use included) and prints the per-class IoU table (visible and
+# Trains in about 11 minutes on 2 CPU cores (first use included) and prints the per-class IoU table (visible and
 # FOV settings) after every validation. Metrics and drawings of validation samples go to runs/quickstart/
 # (TensorBoard: `tensorboard --logdir runs`; --config configs/trainer/csv_logger.yaml for CSV files instead).
 seed_everything: 0
 trainer:
   max_epochs: 6
-  max_time: "00:00:08:30"   # a guard for slow or busy machines (first use also generates the data, ~1.5 min)
+  max_time: "00:00:12:00"   # a guard for slow or busy machines (training only; first use also makes the data, ~2 min)
   log_every_n_steps: 20
   num_sanity_val_steps: 0
   logger:
