@@ -8,13 +8,14 @@ and the field. :mod:`bevlab.data.nuscenes` (indexing) and :mod:`bevlab.data.labe
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
 from bevlab.data.labels.nuscenes_tables import NuScenesTables
-from bevlab.data.records import file_key, image_side, path_under, record_field
+from bevlab.data.records import MAX_IMAGE_SIDE, file_key, image_side, path_under, record_field
 from bevlab.errors import DataError
 
 
@@ -132,7 +133,12 @@ def _innermost(err: BaseException, name: str):
 
 def table_file(nusc, table: str) -> Path:
     """``<dataroot>/<version>/<table>.json``."""
-    return Path(nusc.dataroot) / nusc.version / f"{table}.json"
+    return _table_file(str(nusc.dataroot), nusc.version, table)
+
+
+@functools.lru_cache(maxsize=256)
+def _table_file(dataroot: str, version: str, table: str) -> Path:
+    return Path(dataroot) / version / f"{table}.json"
 
 
 def nuscenes_record(nusc, table: str, token: str, referrer: str) -> dict:
@@ -165,6 +171,8 @@ def sample_data_field(nusc, sample_data: dict, name: str):
     """A field of a ``sample_data`` record; a missing one is a :class:`DataError` naming table, token and
     field.
     """
+    if isinstance(sample_data, dict) and name in sample_data:  # the common case: no error path is built
+        return sample_data[name]
     return record_field(sample_data, name, source=table_file(nusc, "sample_data"),
                         what=f"sample_data {sample_data.get('token')!r}")  # fmt: skip
 
@@ -180,12 +188,14 @@ def sample_data_file(nusc, sample_data: dict) -> Path:
 
 def image_size(nusc, sample_data: dict) -> tuple[int, int]:
     """``(height, width)`` of a camera ``sample_data`` record, checked (whole pixels, 1..100000)."""
-    where = table_file(nusc, "sample_data")
-    what = f"sample_data {sample_data.get('token')!r}"
-    return tuple(  # type: ignore[return-value]
-        image_side(sample_data_field(nusc, sample_data, name), source=where, field=f"{what}: {name}")
-        for name in ("height", "width")
-    )
+    sides = []
+    for name in ("height", "width"):
+        value = sample_data_field(nusc, sample_data, name)
+        if not (type(value) is int and 1 <= value <= MAX_IMAGE_SIDE):  # else image_side returns it as is
+            what = f"sample_data {sample_data.get('token')!r}"
+            value = image_side(value, source=table_file(nusc, "sample_data"), field=f"{what}: {name}")
+        sides.append(value)
+    return sides[0], sides[1]
 
 
 def camera_sample_data(nusc, sample: dict, camera: str, scene_name: str) -> dict:
@@ -215,7 +225,13 @@ def checked_rigid(record: dict, table: str, nusc=None) -> np.ndarray:
     """
     from bevlab.data.labels.frames import rigid_from_nuscenes
 
-    where = Path(nusc.dataroot) / nusc.version / f"{table}.json" if nusc is not None else f"{table}.json"
+    key = None
+    if table == "calibrated_sensor":  # one per camera and drive: every keyframe reuses it
+        key = ("rigid", _numbers_key(record.get("translation")), _numbers_key(record.get("rotation")))
+        if None in key:
+            key = None
+        elif key in _CALIBRATIONS:
+            return _CALIBRATIONS[key].copy()
     for name, size in (("translation", 3), ("rotation", 4)):
         value = record.get(name)
         try:
@@ -230,19 +246,25 @@ def checked_rigid(record: dict, table: str, nusc=None) -> np.ndarray:
         elif name == "rotation" and np.linalg.norm(array) < 1e-9:
             problem = "is a zero quaternion"
         if problem:
+            where = table_file(nusc, table) if nusc is not None else f"{table}.json"
             raise DataError(
                 problem, path=where, field=f"{table} {record.get('token')!r}: {name}",
                 hint="fix or restore this record (a broken pose would silently misplace every label)",
             )  # fmt: skip
-    return rigid_from_nuscenes(record["translation"], record["rotation"])
+    rigid = rigid_from_nuscenes(record["translation"], record["rotation"])
+    if key is not None:
+        _remember(key, rigid)
+    return rigid
 
 
 def checked_intrinsics(record: dict, nusc=None) -> np.ndarray:
     """``(3, 3)`` float64 ``camera_intrinsic`` of a ``calibrated_sensor`` record; anything but a finite
     pinhole matrix (fx, fy > 0, last row 0 0 1) is a :class:`DataError` naming the table and record.
     """
-    where = Path(nusc.dataroot) / nusc.version / "calibrated_sensor.json" if nusc is not None else None
     value = record.get("camera_intrinsic")
+    key = ("intrinsics", _numbers_key(value))
+    if key[1] is not None and key in _CALIBRATIONS:
+        return _CALIBRATIONS[key].copy()
     try:
         k = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError):
@@ -255,13 +277,42 @@ def checked_intrinsics(record: dict, nusc=None) -> np.ndarray:
         and np.array_equal(k[2], [0.0, 0.0, 1.0])
     )
     if not ok:
+        where = table_file(nusc, "calibrated_sensor") if nusc is not None else None
         raise DataError(
             f"must be a finite 3 x 3 pinhole matrix (fx, fy > 0, last row 0 0 1), got {value!r}",
             path=where or "calibrated_sensor.json",
             field=f"calibrated_sensor {record.get('token')!r}: camera_intrinsic",
             hint="fix or restore this record of the camera's calibration",
         )
+    if key[1] is not None:
+        _remember(key, k)
     return k
+
+
+_CALIBRATIONS: dict[tuple, np.ndarray] = {}
+"""Checked calibrated_sensor transforms and intrinsics by the exact numbers they were made from."""
+
+
+def _numbers_key(value) -> tuple | str | None:
+    """The float64 bits of a (nested) list of JSON numbers, or ``None`` for anything else.
+
+    Equal keys give equal float64 arrays, hence equal checked results; ``None`` is checked every time.
+    """
+    if type(value) is float or type(value) is int:
+        try:
+            return float(value).hex()  # as np.asarray(value, dtype=np.float64) converts it
+        except OverflowError:
+            return None
+    if type(value) is list or type(value) is tuple:
+        parts = tuple(_numbers_key(v) for v in value)
+        return None if None in parts else parts
+    return None
+
+
+def _remember(key: tuple, value: np.ndarray) -> None:
+    if len(_CALIBRATIONS) >= 4096:
+        _CALIBRATIONS.clear()
+    _CALIBRATIONS[key] = value.copy()
 
 
 def world_from_sensor(nusc, sample_data: dict) -> np.ndarray:

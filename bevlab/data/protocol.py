@@ -163,11 +163,27 @@ ARGOVERSE2_LAYOUT = LabelLayout("argoverse2", PON_ARGOVERSE_CLASSES, ARGOVERSE_S
 
 def encode_bits(masks: np.ndarray) -> np.ndarray:
     """Pack ``(C, H, W)`` bool masks (C <= 16) into a ``(H, W)`` uint16 bitmask (bit k = mask k)."""
-    masks = np.asarray(masks)
-    if masks.ndim != 3 or masks.shape[0] > 16:
-        raise ValueError(f"encode_bits: expected (C <= 16, H, W) masks, got shape {masks.shape}")
-    weights = (1 << np.arange(masks.shape[0], dtype=np.uint32)).astype(np.uint16)
-    return (masks.astype(np.uint16) * weights[:, None, None]).sum(axis=0, dtype=np.uint16)
+    planes = masks
+    stacked = not (
+        isinstance(masks, (list, tuple))
+        and 0 < len(masks) <= 16
+        and all(isinstance(m, np.ndarray) and m.dtype == bool and m.ndim == 2 for m in masks)
+        and all(m.shape == masks[0].shape for m in masks)
+    )
+    if stacked:
+        planes = np.asarray(masks)
+        if planes.ndim != 3 or planes.shape[0] > 16:
+            raise ValueError(f"encode_bits: expected (C <= 16, H, W) masks, got shape {planes.shape}")
+        if planes.dtype != bool or not len(planes):
+            weights = (1 << np.arange(planes.shape[0], dtype=np.uint32)).astype(np.uint16)
+            return (planes.astype(np.uint16) * weights[:, None, None]).sum(axis=0, dtype=np.uint16)
+    # bool planes (a list of them need not be stacked): bit k of every cell at once, plane by plane
+    out = planes[0].astype(np.uint16)
+    bit = np.empty_like(out)
+    for k, plane in enumerate(planes[1:], 1):
+        np.left_shift(plane, k, out=bit, dtype=np.uint16)
+        out |= bit
+    return out
 
 
 def decode_bits(labels: np.ndarray, num_bits: int = 16) -> np.ndarray:

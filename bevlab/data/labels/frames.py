@@ -116,11 +116,25 @@ def fov_mask(
     x, z = grid_coords(grid)
     x, z = x[None, :], z[:, None]
     h = img_from_bev_
-    u, v, depth = (h[i, 0] * x + h[i, 1] * z + h[i, 2] for i in range(3))  # h w each
-    safe = np.where(np.abs(depth) < 1e-12, 1e-12, depth)
-    u, v = u / safe, v / safe
     height, width = image_hw
-    return (depth > min_depth) & (u >= -0.5) & (u < width - 0.5) & (v >= -0.5) & (v < height - 0.5)
+    if min_depth < 1e-12:
+        u, v, depth = (h[i, 0] * x + h[i, 1] * z + h[i, 2] for i in range(3))  # h w each
+        safe = np.where(np.abs(depth) < 1e-12, 1e-12, depth)
+        u, v = u / safe, v / safe
+        return (depth > min_depth) & (u >= -0.5) & (u < width - 0.5) & (v >= -0.5) & (v < height - 0.5)
+    # the same arithmetic in place; where the depth exceeds min_depth >= 1e-12 it is its own safe divisor,
+    # elsewhere the cell is outside whatever u and v are
+    depth = h[2, 0] * x + h[2, 1] * z
+    depth += h[2, 2]
+    mask = depth > min_depth
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        for i, size in ((0, width), (1, height)):
+            coord = h[i, 0] * x + h[i, 1] * z
+            coord += h[i, 2]
+            coord /= depth
+            mask &= coord >= -0.5
+            mask &= coord < size - 0.5
+    return mask
 
 
 __all__ = [

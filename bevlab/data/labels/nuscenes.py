@@ -39,7 +39,7 @@ from bevlab.data.labels.nuscenes_tables import (
     category_to_detection_name,
     read_lidar_points,
 )
-from bevlab.data.labels.render import CameraKeyframe, CameraLabels, bev_patch_world, render_camera_labels
+from bevlab.data.labels.render import CameraKeyframe, CameraLabels, bev_patch_bounds, render_camera_labels
 from bevlab.data.locking import locked_output
 from bevlab.data.nuscenes_records import (
     checked_intrinsics,
@@ -82,7 +82,9 @@ def lidar_points_world(nusc, lidar_sd: dict) -> np.ndarray:
     if not np.isfinite(pts).all():
         raise DataError("LiDAR sweep holds NaN or inf coordinates (corrupt file)", path=path, hint=hint)
     t = world_from_sensor(nusc, lidar_sd)
-    return pts @ t[:3, :3].T + t[:3, 3]
+    world = pts @ t[:3, :3].T
+    world += t[:3, 3]
+    return world
 
 
 def camera_keyframe(nusc, cam_sd: dict, lidar_world: np.ndarray) -> CameraKeyframe:
@@ -116,7 +118,8 @@ def _box_footprints(nusc, records: list[dict]) -> np.ndarray:
     try:
         with np.errstate(invalid="ignore"):  # a NaN field is reported below, by its record
             corners = box_bottom_corners(records)  # n 4 2
-        bad = [r for r, c in zip(records, corners, strict=True) if not np.isfinite(c).all()]
+        finite = np.isfinite(corners).all(axis=(1, 2))
+        bad = [r for r, ok in zip(records, finite, strict=True) if not ok]
     except (KeyError, TypeError, ValueError):
         bad = [r for r in records if not _box_fields_ok(r)] or records[:1]
     if bad:
@@ -195,7 +198,9 @@ def _render(
     nusc, cam_sd: dict, sweep: Callable[[], np.ndarray], maps: MapPolygons, grid: BEVGrid
 ) -> CameraLabels:
     frame = camera_keyframe(nusc, cam_sd, sweep())
-    return render_camera_labels(frame, maps.query_rings(bev_patch_world(frame.world_from_cam, grid)), grid)
+    # maps.query_rings(bev_patch_world(...)) without making the patch polygon: the query reads its bounds
+    rings = maps.rings.select(maps.rings.near(bev_patch_bounds(frame.world_from_cam, grid)))
+    return render_camera_labels(frame, rings, grid)
 
 
 # the command

@@ -157,10 +157,9 @@ class PolygonRings:
         geometries (the same product, so bit for bit the same coordinates).
         """
         coords = np.empty_like(self.coords)
-        ring_group = self.polygon_group[self.ring_polygon]
-        point_group = np.repeat(ring_group, np.diff(self.ring_start))
-        for g in np.unique(point_group):
-            lo, hi = np.searchsorted(point_group, [g, g + 1])
+        ring_group = self.polygon_group[self.ring_polygon]  # ascending: polygons are ordered by group
+        for g in np.unique(ring_group):
+            lo, hi = self.ring_start[np.searchsorted(ring_group, [g, g + 1])]
             coords[lo:hi] = self.coords[lo:hi] @ linear.T + offset
         return PolygonRings(
             coords,
@@ -180,9 +179,13 @@ class PolygonRings:
 
     def group_edges(self) -> dict[str, np.ndarray]:
         """:meth:`edges` of each group."""
-        edges, edge_ring = self._edges()
-        edge_group = self.polygon_group[self.ring_polygon][edge_ring]
+        edges, edge_group = self.edges_and_groups()
         return {name: edges[edge_group == g] for g, name in enumerate(self.groups)}
+
+    def edges_and_groups(self) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`edges` ``(n, 4)`` and the group of each edge ``(n,)`` int64 (an index into ``groups``)."""
+        edges, edge_ring = self._edges()
+        return edges, self.polygon_group[self.ring_polygon][edge_ring]
 
     def _edges(self) -> tuple[np.ndarray, np.ndarray]:
         starts, ends = self.ring_start[:-1], self.ring_start[1:]
@@ -232,12 +235,29 @@ def rasterise_edge_sets(edge_sets: Sequence[np.ndarray], grid: BEVGrid) -> np.nd
     """``(k, h, w)`` bool: for each of ``k`` sets of directed edges ``(n_i, 4)``, the cells of ``grid`` whose
     winding number is positive (inside the union of the rings), all in one vectorised pass.
     """
+    edges, which = _concatenate_sets(edge_sets)
+    return rasterise_labelled_edges(edges, which, len(edge_sets), grid)
+
+
+def rasterise_labelled_edges(
+    edges: np.ndarray, which: np.ndarray, num_sets: int, grid: BEVGrid
+) -> np.ndarray:
+    """:func:`rasterise_edge_sets` of edges given as one array.
+
+    Args:
+        edges: ``(n, 4)`` directed edges ``(x0, z0, x1, z1)``, BEV metres.
+        which: ``(n,)`` int, the set ``0 .. num_sets - 1`` of each edge (any order).
+        num_sets: number of sets ``k``.
+        grid: the BEV grid.
+
+    Returns:
+        ``(k, h, w)`` bool, the cells of each set whose winding number is positive.
+    """
     h, w = grid.shape
-    out = np.zeros((len(edge_sets), h, w), dtype=bool)
-    rows, crossings = _row_crossings(edge_sets, grid)
+    out = np.zeros((num_sets, h, w), dtype=bool)
+    rows, crossings = _row_crossings(edges, which, num_sets, grid)
     if len(rows):
-        winding = np.cumsum(crossings, axis=1, dtype=np.int32)[:, :w]
-        out.reshape(-1, w)[rows] = winding > 0
+        out.reshape(-1, w)[rows] = np.cumsum(crossings, axis=1, dtype=np.int32) > 0
     return out
 
 
@@ -250,49 +270,67 @@ def winding_numbers_of_sets(edge_sets: Sequence[np.ndarray], grid: BEVGrid) -> n
     """Winding numbers ``(k, h, w)`` int32 of every cell point with respect to each of ``k`` edge sets."""
     h, w = grid.shape
     out = np.zeros((len(edge_sets), h, w), dtype=np.int32)
-    rows, crossings = _row_crossings(edge_sets, grid)
+    rows, crossings = _row_crossings(*_concatenate_sets(edge_sets), len(edge_sets), grid)
     if len(rows):
-        out.reshape(-1, w)[rows] = np.cumsum(crossings, axis=1, dtype=np.int32)[:, :w]
+        out.reshape(-1, w)[rows] = np.cumsum(crossings, axis=1, dtype=np.int32)
     return out
 
 
-def _row_crossings(edge_sets: Sequence[np.ndarray], grid: BEVGrid) -> tuple[np.ndarray, np.ndarray]:
-    """The cell rows that edges cross (``set * h + row``, ascending) and, per such row, ``(w + 1,)`` int32
-    crossing signs at the first column right of each crossing (a row no edge crosses has winding 0).
-    """
-    h, w = grid.shape
+def _concatenate_sets(edge_sets: Sequence[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """All edges ``(n, 4)`` float64 of ``edge_sets`` and the set of each ``(n,)`` int64."""
     used = [i for i, e in enumerate(edge_sets) if len(e)]  # sets without edges stay 0
     if not used:
-        return np.zeros(0, np.int64), np.zeros((0, w + 1), np.int32)
+        return np.zeros((0, 4)), np.zeros(0, np.int64)
     edges = np.concatenate([np.asarray(edge_sets[i], dtype=np.float64).reshape(-1, 4) for i in used])
-    which = np.repeat(np.asarray(used), [len(edge_sets[i]) for i in used])
+    return edges, np.repeat(np.asarray(used, dtype=np.int64), [len(edge_sets[i]) for i in used])
+
+
+def _row_crossings(
+    edges: np.ndarray, which: np.ndarray, num_sets: int, grid: BEVGrid
+) -> tuple[np.ndarray, np.ndarray]:
+    """The cell rows that edges cross (``set * h + row``, ascending) and, per such row, ``(w,)`` int32
+    crossing signs at the first column right of each crossing (none right of the grid; a row no edge crosses
+    has winding 0).
+    """
+    h, w = grid.shape
+    none = np.zeros(0, np.int64), np.zeros((0, w), np.int32)
+    if len(edges) == 0:
+        return none
     r = grid.resolution
-    x0, z0, x1, z1 = edges.T
+    x0, z0, x1, z1 = np.asarray(edges, dtype=np.float64).reshape(-1, 4).T
     # rows as fractional indices; the half-open rule: an edge covers rows with lo <= row < hi
     row0 = (z0 - grid.z_min) / r
     row1 = (z1 - grid.z_min) / r
     lo = np.ceil(np.minimum(row0, row1))
     hi = np.ceil(np.maximum(row0, row1))  # exclusive
     col_min = (np.minimum(x0, x1) - grid.x_min) / r
-    keep = (hi > lo) & (hi > 0) & (lo < h) & (col_min < w)
-    x0, z0, x1, z1, lo, hi, which = x0[keep], z0[keep], x1[keep], z1[keep], lo[keep], hi[keep], which[keep]
-    if len(x0) == 0:
-        return np.zeros(0, np.int64), np.zeros((0, w + 1), np.int32)
+    keep = np.flatnonzero((hi > lo) & (hi > 0) & (lo < h) & (col_min < w))
+    if len(keep) == 0:
+        return none
+    x0, z0, lo, hi = x0[keep], z0[keep], lo[keep], hi[keep]
+    dx, dz = x1[keep] - x0, z1[keep] - z0
+    key0 = np.asarray(which, dtype=np.int64)[keep] * h  # the set's first row
     lo = np.clip(lo, 0, h).astype(np.int64)
     hi = np.clip(hi, 0, h).astype(np.int64)
     counts = hi - lo
     edge = np.repeat(np.arange(len(x0)), counts)
-    row = np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts) + lo[edge]
+    row = np.arange(len(edge)) - np.repeat(np.cumsum(counts) - counts, counts) + lo[edge]
     z = grid.z_min + r * row
-    t = (z - z0[edge]) / (z1[edge] - z0[edge])
-    x = x0[edge] + t * (x1[edge] - x0[edge])
+    t = (z - z0[edge]) / dz[edge]
+    x = x0[edge] + t * dx[edge]
     # first column whose point is at or right of the crossing (a point on the crossing is inside)
-    col = np.clip(np.ceil((x - grid.x_min) / r), 0, w).astype(np.int64)
+    col = np.ceil((x - grid.x_min) / r)
     # CCW exteriors go down on their left side: a crossing left of a point adds +1 when the edge descends
-    sign = np.where(z1[edge] < z0[edge], 1, -1).astype(np.int32)
-    rows, row_index = np.unique(which[edge] * h + row, return_inverse=True)
-    crossings = np.zeros((len(rows), w + 1), dtype=np.int32)
-    np.add.at(crossings.reshape(-1), row_index * (w + 1) + col, sign)
+    sign = np.where(dz < 0, 1, -1).astype(np.int32)[edge]
+    key = key0[edge] + row
+    present = np.zeros(num_sets * h, dtype=bool)
+    present[key] = True
+    rows = np.flatnonzero(present)
+    index = np.cumsum(present) - 1  # of each present row in ``rows``
+    inside = col < w
+    crossings = np.zeros((len(rows), w), dtype=np.int32)
+    flat = index[key[inside]] * w + np.maximum(col[inside], 0).astype(np.int64)
+    np.add.at(crossings.reshape(-1), flat, sign[inside])
     return rows, crossings
 
 

@@ -18,7 +18,7 @@ import shapely
 from shapely.geometry.base import BaseGeometry
 
 from bevlab.data.labels.frames import ground2d_from_bev
-from bevlab.data.labels.rasterise import PolygonRings, quad_edge_sets, rasterise_edge_sets
+from bevlab.data.labels.rasterise import PolygonRings, quad_edges, rasterise_labelled_edges
 from bevlab.data.labels.visibility import horizontal_fov_mask, occlusion_mask, true_fov_mask
 from bevlab.data.protocol import (
     BIT_FOV,
@@ -67,7 +67,7 @@ class CameraLabels:
         """PON's uint16 label: bits ``0 .. n-1`` ``layout.pon_classes``, bit ``n`` ignore."""
         masks = [self.static[c] if c in self.static else self.objects[c] for c in self.layout.pon_classes]
         ignore = ~self.horizontal_fov | self.occluded | self.unmapped
-        return encode_bits(np.stack([*masks, ignore]))
+        return encode_bits([*masks, ignore])
 
     def bevlab_file(self) -> np.ndarray:
         """bevlab's static uint16 label: bits ``0 ..`` ``layout.static_classes``, 6 FOV, 7 FOV & occluded,
@@ -77,7 +77,7 @@ class CameraLabels:
         empty = np.zeros(self.fov.shape, dtype=bool)
         masks += [empty] * (BIT_FOV - len(masks))
         assert BIT_OCCLUDED == BIT_FOV + 1 and BIT_UNMAPPED == BIT_FOV + 2
-        return encode_bits(np.stack([*masks, self.fov, self.fov & self.occluded, self.unmapped]))
+        return encode_bits([*masks, self.fov, self.fov & self.occluded, self.unmapped])
 
 
 def bev_from_world2d(world_from_cam: np.ndarray) -> np.ndarray:
@@ -87,10 +87,23 @@ def bev_from_world2d(world_from_cam: np.ndarray) -> np.ndarray:
 
 def bev_patch_world(world_from_cam: np.ndarray, grid: BEVGrid, margin: float = 1.0) -> shapely.Polygon:
     """The grid's area (plus ``margin`` metres) as a world polygon, for spatial queries."""
+    return shapely.Polygon(_patch_corners(world_from_cam, grid, margin))
+
+
+def bev_patch_bounds(
+    world_from_cam: np.ndarray, grid: BEVGrid, margin: float = 1.0
+) -> tuple[float, float, float, float]:
+    """``(min X, min Y, max X, max Y)`` of :func:`bev_patch_world`'s polygon, without making it."""
+    corners = _patch_corners(world_from_cam, grid, margin)
+    (x0, y0), (x1, y1) = corners.min(axis=0), corners.max(axis=0)
+    return float(x0), float(y0), float(x1), float(y1)
+
+
+def _patch_corners(world_from_cam: np.ndarray, grid: BEVGrid, margin: float) -> np.ndarray:
     a = ground2d_from_bev(np.asarray(world_from_cam, dtype=np.float64))
     x0, z0, x1, z1 = grid.x_min - margin, grid.z_min - margin, grid.x_max + margin, grid.z_max + margin
     corners = np.array([[x0, z0, 1], [x1, z0, 1], [x1, z1, 1], [x0, z1, 1]]) @ a.T
-    return shapely.Polygon(corners[:, :2])
+    return corners[:, :2]
 
 
 def _in_front(points_world: np.ndarray, world_from_cam: np.ndarray, margin: float = 1.0) -> np.ndarray:
@@ -127,16 +140,20 @@ def render_camera_labels(
         )
     bev_from_world = bev_from_world2d(frame.world_from_cam)
     lin, off = bev_from_world[:2, :2], bev_from_world[:2, 2]
+    # static classes, object classes, unmapped boxes: one rasterising pass over the edges of every set
+    static_set = {name: k for k, name in enumerate(layout.static_classes)}
     if isinstance(static_polygons, PolygonRings):
-        static_edges = static_polygons.transformed(lin, off).group_edges()
+        static_edges, group = static_polygons.transformed(lin, off).edges_and_groups()
+        static_which = np.array([static_set[g] for g in static_polygons.groups], dtype=np.int64)[group]
     else:
-        static_edges = {
-            name: PolygonRings.from_geometries(polys).transformed(lin, off).edges()
-            for name, polys in static_polygons.items()
-        }
-    empty = np.zeros((0, 4))
-    # static classes, object classes, unmapped boxes: one rasterising pass
-    edge_sets = [static_edges.get(name, empty) for name in layout.static_classes]
+        parts = [
+            PolygonRings.from_geometries(polys).transformed(lin, off).edges()
+            for polys in static_polygons.values()
+        ]
+        static_edges = np.concatenate([np.zeros((0, 4)), *parts])
+        static_which = np.repeat(
+            np.array([static_set[name] for name in static_polygons], dtype=np.int64), [len(e) for e in parts]
+        )
 
     footprints = np.asarray(frame.box_footprints, dtype=np.float64).reshape(-1, 4, 2)
     if len(footprints) != len(frame.box_classes):
@@ -151,9 +168,13 @@ def render_camera_labels(
             f"render_camera_labels: unknown object classes {sorted(bad)} (keyframe {frame.token})"
         )
     box_sets = {name: k for k, name in enumerate(layout.object_classes)}  # unmapped (None, ""): the last set
-    box_labels = [box_sets.get(name, len(box_sets)) for name in frame.box_classes]
-    edge_sets += quad_edge_sets(bev_corners, np.asarray(box_labels, dtype=np.int64), len(box_sets) + 1)
-    masks = rasterise_edge_sets(edge_sets, grid)
+    box_labels = [len(static_set) + box_sets.get(name, len(box_sets)) for name in frame.box_classes]
+    masks = rasterise_labelled_edges(
+        np.concatenate([static_edges, quad_edges(bev_corners)]),
+        np.concatenate([static_which, np.repeat(np.asarray(box_labels, dtype=np.int64), 4)]),
+        len(static_set) + len(box_sets) + 1,
+        grid,
+    )
     num_static = len(layout.static_classes)
     static = dict(zip(layout.static_classes, masks[:num_static], strict=True))
     objects = dict(zip(layout.object_classes, masks[num_static:-1], strict=True))
