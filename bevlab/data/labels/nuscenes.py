@@ -83,7 +83,8 @@ def lidar_points_world(nusc, lidar_sd: dict) -> np.ndarray:
         raise DataError("LiDAR sweep holds NaN or inf coordinates (corrupt file)", path=path, hint=hint)
     t = world_from_sensor(nusc, lidar_sd)
     world = pts @ t[:3, :3].T
-    world += t[:3, 3]
+    for j in range(3):  # ``+ t[:3, 3]`` column by column: the same sums, no 3-wide inner loop per point
+        world[:, j] += t[j, 3]
     return world
 
 

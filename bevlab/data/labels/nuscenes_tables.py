@@ -114,7 +114,11 @@ def read_lidar_points(path: str | Path) -> np.ndarray:
     """``(n, 3)`` float64 ``x, y, z`` of a nuScenes ``.pcd.bin`` sweep (5 float32 per point), in the LiDAR
     frame: ``LidarPointCloud.from_file(path).points[:3].T``.
     """
-    return np.fromfile(path, dtype=np.float32).reshape(-1, 5)[:, :3].astype(np.float64)
+    raw = np.fromfile(path, dtype=np.float32).reshape(-1, 5)
+    points = np.empty((len(raw), 3))
+    for j in range(3):  # column by column: a strided (n, 3) copy runs 3 values per inner loop
+        points[:, j] = raw[:, j]
+    return points
 
 
 def box_bottom_corners(records: list[dict]) -> np.ndarray:

@@ -160,7 +160,10 @@ class PolygonRings:
         ring_group = self.polygon_group[self.ring_polygon]  # ascending: polygons are ordered by group
         for g in np.unique(ring_group):
             lo, hi = self.ring_start[np.searchsorted(ring_group, [g, g + 1])]
-            coords[lo:hi] = self.coords[lo:hi] @ linear.T + offset
+            coords[lo:hi] = self.coords[lo:hi] @ linear.T
+        offset = np.asarray(offset, dtype=np.float64)
+        for j in range(2):  # ``+ offset``, column by column (the same sums, faster)
+            coords[:, j] += offset[j]
         return PolygonRings(
             coords,
             self.ring_start,
@@ -193,11 +196,14 @@ class PolygonRings:
         flip = self._signed_areas() * self.ring_sign < 0
         counts = np.where(keep, ends - starts - 1, 0)
         edge_ring = np.repeat(np.arange(len(starts)), counts)
-        first = starts[edge_ring] + (np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts))
+        first = np.arange(len(edge_ring)) + np.repeat(starts - (np.cumsum(counts) - counts), counts)
         flipped = flip[edge_ring]
-        a = np.where(flipped, first + 1, first)
-        b = np.where(flipped, first, first + 1)
-        return np.concatenate([self.coords[a], self.coords[b]], axis=1), edge_ring
+        a, b = first + flipped, first + 1 - flipped  # a flipped ring's edges run from its next point back
+        # column by column (a (4, n) array, returned as its (n, 4) view): 1-D gathers, contiguous coordinates
+        edges = np.empty((4, len(first)))
+        for k, (points, axis) in enumerate(((a, 0), (a, 1), (b, 0), (b, 1))):
+            np.take(self.coords[:, axis], points, out=edges[k])
+        return edges.T, edge_ring
 
     def _signed_areas(self) -> np.ndarray:
         """``(r,)`` signed area of every ring, with the sign :func:`_signed_area` gives it.
@@ -257,7 +263,7 @@ def rasterise_labelled_edges(
     out = np.zeros((num_sets, h, w), dtype=bool)
     rows, crossings = _row_crossings(edges, which, num_sets, grid)
     if len(rows):
-        out.reshape(-1, w)[rows] = np.cumsum(crossings, axis=1, dtype=np.int32) > 0
+        out.reshape(-1, w)[rows] = np.cumsum(crossings, axis=1, dtype=crossings.dtype) > 0
     return out
 
 
@@ -288,7 +294,7 @@ def _concatenate_sets(edge_sets: Sequence[np.ndarray]) -> tuple[np.ndarray, np.n
 def _row_crossings(
     edges: np.ndarray, which: np.ndarray, num_sets: int, grid: BEVGrid
 ) -> tuple[np.ndarray, np.ndarray]:
-    """The cell rows that edges cross (``set * h + row``, ascending) and, per such row, ``(w,)`` int32
+    """The cell rows that edges cross (``set * h + row``, ascending) and, per such row, ``(w,)`` integer
     crossing signs at the first column right of each crossing (none right of the grid; a row no edge crosses
     has winding 0).
     """
@@ -321,14 +327,16 @@ def _row_crossings(
     # first column whose point is at or right of the crossing (a point on the crossing is inside)
     col = np.ceil((x - grid.x_min) / r)
     # CCW exteriors go down on their left side: a crossing left of a point adds +1 when the edge descends
-    sign = np.where(dz < 0, 1, -1).astype(np.int32)[edge]
     key = key0[edge] + row
-    present = np.zeros(num_sets * h, dtype=bool)
-    present[key] = True
-    rows = np.flatnonzero(present)
-    index = np.cumsum(present) - 1  # of each present row in ``rows``
+    per_row = np.bincount(key, minlength=num_sets * h)  # crossings of each row
+    rows = np.flatnonzero(per_row)
+    index = np.cumsum(per_row > 0) - 1  # of each crossed row in ``rows``
+    # a row's partial sums are at most its number of crossings: the narrowest integers that hold them
+    most = per_row.max()
+    dtype = np.int8 if most <= 127 else np.int16 if most <= 32767 else np.int32
+    sign = np.where(dz < 0, 1, -1).astype(dtype)[edge]
     inside = col < w
-    crossings = np.zeros((len(rows), w), dtype=np.int32)
+    crossings = np.zeros((len(rows), w), dtype=dtype)
     flat = index[key[inside]] * w + np.maximum(col[inside], 0).astype(np.int64)
     np.add.at(crossings.reshape(-1), flat, sign[inside])
     return rows, crossings

@@ -112,7 +112,7 @@ def _in_front(points_world: np.ndarray, world_from_cam: np.ndarray, margin: floa
     is transformed exactly as before, row by row).
     """
     forward, centre = world_from_cam[:3, 2], world_from_cam[:3, 3]
-    return points_world[points_world @ forward - centre @ forward > -margin]
+    return np.compress(points_world @ forward - centre @ forward > -margin, points_world, axis=0)
 
 
 def render_camera_labels(
@@ -170,7 +170,7 @@ def render_camera_labels(
     box_sets = {name: k for k, name in enumerate(layout.object_classes)}  # unmapped (None, ""): the last set
     box_labels = [len(static_set) + box_sets.get(name, len(box_sets)) for name in frame.box_classes]
     masks = rasterise_labelled_edges(
-        np.concatenate([static_edges, quad_edges(bev_corners)]),
+        np.concatenate([static_edges.T, quad_edges(bev_corners).T], axis=1).T,  # (n, 4), columns contiguous
         np.concatenate([static_which, np.repeat(np.asarray(box_labels, dtype=np.int64), 4)]),
         len(static_set) + len(box_sets) + 1,
         grid,
@@ -182,7 +182,9 @@ def render_camera_labels(
 
     cam_from_world = np.linalg.inv(np.asarray(frame.world_from_cam, dtype=np.float64))
     pts = _in_front(np.asarray(frame.lidar_world, dtype=np.float64).reshape(-1, 3), frame.world_from_cam)
-    points_cam = pts @ cam_from_world[:3, :3].T + cam_from_world[:3, 3]
+    points_cam = pts @ cam_from_world[:3, :3].T
+    for j in range(3):  # ``+ cam_from_world[:3, 3]``, column by column (the same sums, faster)
+        points_cam[:, j] += cam_from_world[j, 3]
     return CameraLabels(
         static=static,
         objects=objects,
