@@ -87,12 +87,17 @@ def ground2d_from_bev(world_from_cam: np.ndarray) -> np.ndarray:
     return ground_from_bev(world_from_cam)[[0, 1, 3]]
 
 
+_LAST_ROW = np.array([0.0, 0.0, 1.0])
+_LAST_ROW_TOLERANCE = 1e-08 + 1e-05 * np.abs(_LAST_ROW)
+
+
 def img_from_bev(intrinsics: np.ndarray, world_from_cam: np.ndarray) -> np.ndarray:
     """``(3, 3)`` homography: the camera's own BEV ``(x, z, 1)`` -> its pixels
     (:func:`bevlab.geometry.img_from_bev` with the camera as its own reference).
     """
     k = np.asarray(intrinsics, dtype=np.float64)
-    if not np.allclose(k[2], [0.0, 0.0, 1.0]):
+    # np.allclose(k[2], [0, 0, 1]) (its default tolerances), without its overhead
+    if not bool(np.all(np.abs(k[2] - _LAST_ROW) <= _LAST_ROW_TOLERANCE)):
         raise ValueError("img_from_bev: the last row of the intrinsics must be (0, 0, 1)")
     cam_from_bev = matmul(invert_rigid(world_from_cam), ground_from_bev(world_from_cam))[:3]
     return matmul(k, cam_from_bev)

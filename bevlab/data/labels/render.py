@@ -161,13 +161,19 @@ def render_camera_labels(
             f"render_camera_labels: {len(footprints)} box footprints but "
             f"{len(frame.box_classes)} box classes (keyframe {frame.token})"
         )
-    bev_corners = footprints @ bev_from_world[:2, :2].T + bev_from_world[:2, 2]
-    bad = set(frame.box_classes) - set(layout.object_classes) - {None, ""}
+    if footprints.strides[1:] == (16, 8):  # every box's (4, 2) corners in one product, not one per box
+        bev_corners = (footprints.reshape(-1, 2) @ lin.T).reshape(-1, 4, 2)
+        for j in range(2):  # ``+ off``, column by column
+            bev_corners[..., j] += off[j]
+    else:
+        bev_corners = footprints @ lin.T + off
+    object_classes = layout.object_classes  # a property: computed on each access
+    bad = set(frame.box_classes) - set(object_classes) - {None, ""}
     if bad:
         raise ValueError(
             f"render_camera_labels: unknown object classes {sorted(bad)} (keyframe {frame.token})"
         )
-    box_sets = {name: k for k, name in enumerate(layout.object_classes)}  # unmapped (None, ""): the last set
+    box_sets = {name: k for k, name in enumerate(object_classes)}  # unmapped (None, ""): the last set
     box_labels = [len(static_set) + box_sets.get(name, len(box_sets)) for name in frame.box_classes]
     masks = rasterise_labelled_edges(
         np.concatenate([static_edges.T, quad_edges(bev_corners).T], axis=1).T,  # (n, 4), columns contiguous
@@ -177,7 +183,7 @@ def render_camera_labels(
     )
     num_static = len(layout.static_classes)
     static = dict(zip(layout.static_classes, masks[:num_static], strict=True))
-    objects = dict(zip(layout.object_classes, masks[num_static:-1], strict=True))
+    objects = dict(zip(object_classes, masks[num_static:-1], strict=True))
     unmapped = masks[-1]
 
     cam_from_world = np.linalg.inv(np.asarray(frame.world_from_cam, dtype=np.float64))
