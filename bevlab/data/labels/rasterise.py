@@ -263,7 +263,7 @@ def rasterise_labelled_edges(
     out = np.zeros((num_sets, h, w), dtype=bool)
     rows, crossings = _row_crossings(edges, which, num_sets, grid)
     if len(rows):
-        out.reshape(-1, w)[rows] = np.cumsum(crossings, axis=1, dtype=crossings.dtype) > 0
+        out.reshape(-1, w)[rows] = np.cumsum(crossings, axis=1, out=crossings) > 0
     return out
 
 
@@ -294,7 +294,7 @@ def _concatenate_sets(edge_sets: Sequence[np.ndarray]) -> tuple[np.ndarray, np.n
 def _row_crossings(
     edges: np.ndarray, which: np.ndarray, num_sets: int, grid: BEVGrid
 ) -> tuple[np.ndarray, np.ndarray]:
-    """The cell rows that edges cross (``set * h + row``, ascending) and, per such row, ``(w,)`` integer
+    """The cell rows that edges cross (``set * h + row``, ascending) and, per such row, ``(w,)`` int32
     crossing signs at the first column right of each crossing (none right of the grid; a row no edge crosses
     has winding 0).
     """
@@ -331,12 +331,9 @@ def _row_crossings(
     per_row = np.bincount(key, minlength=num_sets * h)  # crossings of each row
     rows = np.flatnonzero(per_row)
     index = np.cumsum(per_row > 0) - 1  # of each crossed row in ``rows``
-    # a row's partial sums are at most its number of crossings: the narrowest integers that hold them
-    most = per_row.max()
-    dtype = np.int8 if most <= 127 else np.int16 if most <= 32767 else np.int32
-    sign = np.where(dz < 0, 1, -1).astype(dtype)[edge]
+    sign = np.where(dz < 0, 1, -1).astype(np.int32)[edge]
     inside = col < w
-    crossings = np.zeros((len(rows), w), dtype=dtype)
+    crossings = np.zeros((len(rows), w), dtype=np.int32)
     flat = index[key[inside]] * w + np.maximum(col[inside], 0).astype(np.int64)
     np.add.at(crossings.reshape(-1), flat, sign[inside])
     return rows, crossings
