@@ -87,6 +87,10 @@ def ground2d_from_bev(world_from_cam: np.ndarray) -> np.ndarray:
     return ground_from_bev(world_from_cam)[[0, 1, 3]]
 
 
+_LAST_ROW = np.array([0.0, 0.0, 1.0])
+_LAST_ROW_TOLERANCE = 1e-08 + 1e-05 * np.abs(_LAST_ROW)
+
+
 def img_from_bev(intrinsics: np.ndarray, world_from_cam: np.ndarray) -> np.ndarray:
     """``(3, 3)`` homography: the camera's own BEV ``(x, z, 1)`` -> its pixels.
 
@@ -96,7 +100,8 @@ def img_from_bev(intrinsics: np.ndarray, world_from_cam: np.ndarray) -> np.ndarr
         ValueError: the last row of ``intrinsics`` is not ``(0, 0, 1)``.
     """
     k = np.asarray(intrinsics, dtype=np.float64)
-    if not np.allclose(k[2], [0.0, 0.0, 1.0]):
+    # np.allclose(k[2], [0, 0, 1]) (its default tolerances), without its overhead
+    if not bool(np.all(np.abs(k[2] - _LAST_ROW) <= _LAST_ROW_TOLERANCE)):
         raise ValueError("img_from_bev: the last row of the intrinsics must be (0, 0, 1)")
     cam_from_bev = matmul(invert_rigid(world_from_cam), ground_from_bev(world_from_cam))[:3]
     return matmul(k, cam_from_bev)
@@ -120,11 +125,25 @@ def fov_mask(
     x, z = grid_coords(grid)
     x, z = x[None, :], z[:, None]
     h = img_from_bev_
-    u, v, depth = (h[i, 0] * x + h[i, 1] * z + h[i, 2] for i in range(3))  # h w each
-    safe = np.where(np.abs(depth) < 1e-12, 1e-12, depth)
-    u, v = u / safe, v / safe
     height, width = image_hw
-    return (depth > min_depth) & (u >= -0.5) & (u < width - 0.5) & (v >= -0.5) & (v < height - 0.5)
+    if min_depth < 1e-12:
+        u, v, depth = (h[i, 0] * x + h[i, 1] * z + h[i, 2] for i in range(3))  # h w each
+        safe = np.where(np.abs(depth) < 1e-12, 1e-12, depth)
+        u, v = u / safe, v / safe
+        return (depth > min_depth) & (u >= -0.5) & (u < width - 0.5) & (v >= -0.5) & (v < height - 0.5)
+    # the same arithmetic in place; where the depth exceeds min_depth >= 1e-12 it is its own safe divisor,
+    # elsewhere the cell is outside whatever u and v are
+    depth = h[2, 0] * x + h[2, 1] * z
+    depth += h[2, 2]
+    mask = depth > min_depth
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        for i, size in ((0, width), (1, height)):
+            coord = h[i, 0] * x + h[i, 1] * z
+            coord += h[i, 2]
+            coord /= depth
+            mask &= coord >= -0.5
+            mask &= coord < size - 0.5
+    return mask
 
 
 __all__ = [
