@@ -28,21 +28,39 @@ def _builder_dataset(root: Path) -> tuple[str, dict]:
     return "v1.0-mini", {"train_scenes": SCENES[:1], "val_scenes": SCENES[1:]}
 
 
-@pytest.fixture(scope="session")
-def tiny_nuscenes(tmp_path_factory) -> dict:
-    """The synthetic world's ``tiny`` preset (2 scenes x 4 keyframes; a hand-built dataset in nuScenes layout
-    where ``bevlab.data.synth`` is not installed) with prepared labels, and the data overlay that uses it."""
+TINY = dict(preset="tiny", scenes=2, samples_per_scene=4, seed=0)
+"""The world of ``tiny_nuscenes`` (and of tests/integration/test_synthetic_labels.py)."""
+
+
+def make_tiny_nuscenes(base: Path) -> dict:
+    """``tiny_nuscenes`` in ``base``: the dataset ``base/nuscenes``, its labels ``base/nuscenes-labels``."""
     from bevlab.data.labels.nuscenes import prepare_nuscenes
 
-    root = tmp_path_factory.mktemp("tiny") / "nuscenes"
+    root = base / "nuscenes"
     try:
         from bevlab.data.synth import generate
     except ImportError:
         version, split = _builder_dataset(root)
     else:
-        generate(root, "nuscenes", preset="tiny", scenes=2, samples_per_scene=4, seed=0, progress=False)
+        generate(root, "nuscenes", progress=False, **TINY)
         version, split = "v1.0-synth", {"split": "synthetic"}
     prepare_nuscenes(root, version, root.parent / "nuscenes-labels" / version, progress=False)
     init_args = {"dataroot": str(root), "version": version, "image_size": [48, 88], "batch_size": 1,
                  "num_workers": 0, "pin_memory": False, **split}
     return {"data": {"class_path": "bevlab.data.nuscenes.NuScenesDataModule", "init_args": init_args}}
+
+
+@pytest.fixture(scope="session")
+def tiny_nuscenes(tmp_path_factory) -> dict:
+    """The synthetic world's ``tiny`` preset (2 scenes x 4 keyframes; a hand-built dataset in nuScenes layout
+    where ``bevlab.data.synth`` is not installed) with prepared labels, and the data overlay that uses it."""
+    return make_tiny_nuscenes(tmp_path_factory.mktemp("tiny"))
+
+
+@pytest.fixture(scope="session")
+def tiny_world(tmp_path_factory) -> Path:
+    """The synthetic world's ``tiny`` preset as it comes (4 scenes x 4 keyframes, seed 0) in nuScenes format,
+    without labels: read-only for the tests that share it (test_label_bytes.py, test_selection.py)."""
+    synth = pytest.importorskip("bevlab.data.synth")
+    return synth.generate(tmp_path_factory.mktemp("tiny-world") / "nuscenes", "nuscenes", "tiny", seed=0,
+                          progress=False)  # fmt: skip

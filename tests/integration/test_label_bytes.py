@@ -116,23 +116,16 @@ def _compare(found: dict[str, str], recorded: dict[str, str], what: str) -> None
     assert not changed and not extra, f"{what}: {len(changed)} files differ ({changed[:5]}), new: {extra[:5]}"
 
 
-@pytest.fixture(scope="module")
-def synthetic_tiny(tmp_path_factory) -> Path:
-    synth = pytest.importorskip("bevlab.data.synth")
-    root = tmp_path_factory.mktemp("bytes") / "tiny"
-    synth.generate(root, "nuscenes", "tiny", seed=0, progress=False)
-    return root
-
-
-def test_synthetic_world_labels_are_byte_identical(synthetic_tiny, tmp_path):
-    found_inputs = inputs_hash(synthetic_tiny)
+def test_synthetic_world_labels_are_byte_identical(tiny_world, tmp_path):
+    """``tiny_world`` (tests/integration/conftest.py) is ``generate(root, "nuscenes", "tiny", seed=0)``."""
+    found_inputs = inputs_hash(tiny_world)
     if os.environ.get("BEVLAB_PRINT_HASHES"):
         print(f"\nsynthetic inputs: {found_inputs}")
     if found_inputs != SYNTH_INPUTS:
         pytest.skip("the synthetic world's tables, maps or sweeps differ on this machine from the recorded "
                     "ones: the recorded label hashes do not apply")  # fmt: skip
     out = tmp_path / "labels"
-    report = prepare_nuscenes(synthetic_tiny, "v1.0-synth", out, progress=False)
+    report = prepare_nuscenes(tiny_world, "v1.0-synth", out, progress=False)
     assert report.written == 16
     _compare(folder_hashes(out), SYNTH_LABELS, "synthetic tiny world")
 

@@ -30,21 +30,20 @@ class ScenesSeen(Callback):
 
 
 @pytest.fixture(scope="module")
-def split_world(tmp_path_factory) -> tuple[Path, dict]:
-    """4 scenes x 4 keyframes of the ``tiny`` preset (2 train, 1 val, 1 test) with labels; its data config."""
+def split_world(tiny_world, tmp_path_factory) -> tuple[Path, dict]:
+    """4 scenes x 4 keyframes of the ``tiny`` preset (2 train, 1 val, 1 test; tests/integration/conftest.py)
+    with labels; its data config."""
     from bevlab.data.labels.nuscenes import prepare_nuscenes
-    from bevlab.data.synth import generate
 
-    root = tmp_path_factory.mktemp("split") / "nuscenes"
-    generate(root, "nuscenes", preset="tiny", scenes=4, samples_per_scene=4, seed=0, progress=False)
-    prepare_nuscenes(root, "v1.0-synth", root.parent / "labels", progress=False)
+    root, labels = tiny_world, tmp_path_factory.mktemp("split") / "labels"
+    prepare_nuscenes(root, "v1.0-synth", labels, progress=False)
     split = json.loads((root / "v1.0-synth" / "bevlab_split.json").read_text())
     data = {
         "class_path": "bevlab.data.nuscenes.NuScenesDataModule",
         "init_args": {
             "dataroot": str(root),
             "version": "v1.0-synth",
-            "labels": str(root.parent / "labels"),
+            "labels": str(labels),
             "image_size": [48, 88],
             "batch_size": 2,
             "eval_num_frames": 2,

@@ -4,6 +4,8 @@ placed), rasterised independently here; then prepare + data module end to end on
 Skipped while the synthetic generator (``bevlab.data.synth``) is not installed.
 """
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import shapely
@@ -12,7 +14,7 @@ synth = pytest.importorskip("bevlab.data.synth")
 
 from nuscenes.eval.detection.utils import category_to_detection_name  # noqa: E402
 
-from bevlab.data.labels.nuscenes import prepare_nuscenes, read_camera_labels  # noqa: E402
+from bevlab.data.labels.nuscenes import read_camera_labels  # noqa: E402
 from bevlab.data.nuscenes_records import load_nuscenes  # noqa: E402
 from bevlab.data.protocol import (  # noqa: E402
     BIT_UNMAPPED,
@@ -21,21 +23,19 @@ from bevlab.data.protocol import (  # noqa: E402
     STATIC_CLASSES,
     decode_bits,
 )
+from tests.integration.conftest import TINY  # noqa: E402
 
-SCENES, SAMPLES = 2, 3
 X = np.broadcast_to(-25.0 + 0.25 * np.arange(200), (196, 200))
 Z = np.broadcast_to(1.0 + 0.25 * np.arange(196)[:, None], (196, 200))
 
 
 @pytest.fixture(scope="module")
-def synthetic(tmp_path_factory):
-    root = tmp_path_factory.mktemp("synth")
-    data = synth.generate(
-        root / "data", "nuscenes", "tiny", scenes=SCENES, samples_per_scene=SAMPLES, seed=0, progress=False
-    )
-    prepare_nuscenes(data, "v1.0-synth", root / "labels", progress=False)
-    world = synth.build_world("tiny", seed=0, scenes=SCENES, samples_per_scene=SAMPLES)
-    return data, root / "labels", world
+def synthetic(tiny_nuscenes):
+    """The world of ``tiny_nuscenes`` (tests/integration/conftest.py): dataroot, labels, ground truth."""
+    data = Path(tiny_nuscenes["data"]["init_args"]["dataroot"])
+    args = dict(TINY)
+    world = synth.build_world(args.pop("preset"), args.pop("seed"), **args)
+    return data, data.parent / "nuscenes-labels" / "v1.0-synth", world
 
 
 def world_of_cells(world_from_cam: np.ndarray):
