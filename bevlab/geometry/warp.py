@@ -45,12 +45,11 @@ def bev_sampling_grid(
     """
     uv, depth = project_bev(img_from_bev, grid)
     height, width = image_hw
-    gx = _normalise(uv[..., 0], width)
-    gy = _normalise(uv[..., 1], height)
-    mask = (depth > min_depth) & (gx >= -1) & (gx < 1) & (gy >= -1) & (gy < 1)
+    # _normalise on both coordinates at once, in place (the same operations, so the same values)
+    coords = uv.mul_(2.0).add_(1.0).div_(uv.new_tensor([width, height])).sub_(1.0)
+    mask = ((coords >= -1) & (coords < 1)).all(dim=-1).logical_and_(depth > min_depth)
     # keep rejected cells far outside so that nothing leaks in through bilinear footprints
-    coords = torch.stack([gx, gy], dim=-1).masked_fill_(~mask[..., None], -2.0)
-    return coords, mask
+    return coords.masked_fill_(~mask[..., None], -2.0), mask
 
 
 def warp_image_to_bev(
@@ -82,6 +81,69 @@ def sample_at(x: torch.Tensor, coords: torch.Tensor, mode: str = "bilinear") -> 
     at any resolution.
     """
     return _grid_sample(x, coords, mode, "zeros")
+
+
+def sample_bilinear(x: torch.Tensor, coords: torch.Tensor) -> torch.Tensor:
+    """Bilinear :func:`sample_at` by a gather of feature vectors, with a channels-last result.
+
+    One fused ``embedding_bag`` over the frames' pixels in channels-last order: every output cell is the
+    weighted sum of the ``c``-vectors of its four neighbouring pixels, each map padded with two rows and
+    columns of zeros, the taps' positions computed in float64 from the float64 grid. That reads whole pixel
+    vectors where ``grid_sample`` gathers every channel apart (about 2 x faster for 64 channels on a CPU,
+    the taps included).
+    The values are those of :func:`sample_at` (``zeros`` padding, ``align_corners=False``) up to float32
+    round-off; a tap outside the map reads a zero, so non-finite values outside a cell's footprint stay
+    hidden as in ``grid_sample``. The result is channels-last whatever ``x``'s layout (a transposition to
+    contiguous costs about what the gather saves; convert the smaller tensors downstream instead).
+
+    Args:
+        x: ``n c h w`` features, any memory format (half precision is sampled in float32).
+        coords: ``n oh ow 2`` sampling grid of :func:`bev_sampling_grid` (float64, ``grid_sample``
+            convention).
+
+    Returns:
+        ``n c oh ow`` in ``x``'s dtype, channels-last in memory.
+    """
+    n, c, h, w = x.shape
+    oh, ow = coords.shape[1:3]
+    index, weight = _bilinear_taps(coords, h, w)
+    dtype = torch.promote_types(x.dtype, torch.float32)
+    # n (h + 4) (w + 4) c: zeros around every map
+    table = F.pad(x.to(dtype).permute(0, 2, 3, 1), (0, 0, _PAD, _PAD, _PAD, _PAD))
+    out = F.embedding_bag(index, table.reshape(-1, c), per_sample_weights=weight.to(dtype), mode="sum")
+    return out.to(x.dtype).view(n, oh, ow, c).permute(0, 3, 1, 2)
+
+
+_PAD = 2
+"""Zeros around each map in :func:`sample_bilinear`'s table: positions clamped to [-2, size] keep taps in."""
+
+
+def _bilinear_taps(coords: torch.Tensor, h: int, w: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """Rows of the padded ``n (h + 4) (w + 4)`` table and weights of the 4 bilinear taps of every cell.
+
+    Returns ``(n oh ow) 4`` int64 rows and float32 weights, taps (y0, x0), (y0, x1), (y1, x0), (y1, x1).
+    A position beyond the map's zero padding is clamped to it: its four taps all read zeros.
+    """
+    n, oh, ow = coords.shape[:3]
+    dev = coords.device
+    size = torch.tensor([w, h], dtype=torch.float64, device=dev).view(2, 1, 1, 1)
+    # x and y planes (2 n oh ow), grid_sample's unnormalisation (align_corners=False): ((g + 1) size - 1) / 2
+    p = torch.empty((2, n, oh, ow), dtype=torch.float64, device=dev)
+    torch.addcmul(size / 2 - 0.5, coords.to(torch.float64).permute(3, 0, 1, 2), size / 2, out=p)
+    p = p.clamp_(torch.full_like(size, -_PAD), size)
+    p0 = p.floor()
+    fx, fy = (p - p0).to(torch.float32)
+    x0, y0 = p0.long().add_(_PAD)
+    padded_w = w + 2 * _PAD
+    base = torch.arange(n, device=dev).mul_((h + 2 * _PAD) * padded_w).view(n, 1, 1)
+    r00 = y0.mul_(padded_w).add_(x0).add_(base).view(-1, 1)  # (n oh ow) 1
+    index = r00 + torch.tensor([0, 1, padded_w, padded_w + 1], device=dev)
+    gy, gx = (1.0 - fy).view(-1), (1.0 - fx).view(-1)
+    fy, fx = fy.view(-1), fx.view(-1)
+    weight = torch.empty((n * oh * ow, 4), dtype=torch.float32, device=dev)
+    for k, (a, b) in enumerate(((gy, gx), (gy, fx), (fy, gx), (fy, fx))):
+        torch.mul(a, b, out=weight[:, k])
+    return index, weight
 
 
 def image_sampling_grid(
