@@ -56,8 +56,20 @@ class MaskedMax(TemporalAggregator):
     def forward(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         mask = _check(x, mask, "MaskedMax")
         bias = torch.zeros(mask.shape, dtype=x.dtype, device=x.device).masked_fill_(~mask, float("-inf"))
-        out = (x + bias).amax(dim=1)  # b c h w: b t 1 h w broadcast over the channels
-        return out.masked_fill(~mask.any(dim=1), 0.0)  # cells no frame sees (not in place: autograd)
+        if torch.is_grad_enabled() and x.requires_grad:
+            biased = x + bias  # b t c h w: b t 1 h w broadcast over the channels
+            if x.stride(2) == 1 < x.shape[2]:  # channels-last frames: reduce with the channels innermost
+                out = biased.permute(0, 1, 3, 4, 2).amax(dim=1).permute(0, 3, 1, 2)
+            else:
+                out = biased.amax(dim=1)  # b c h w
+            return out.masked_fill(~mask.any(dim=1), 0.0)  # cells no frame sees (not in place: autograd)
+        # inference: the same maxima frame by frame, in place, in x's memory format (no b t c h w temporary;
+        # amax over t is 8 x slower on channels-last frames)
+        out = x[:, 0] + bias[:, 0]
+        frame = torch.empty_like(out)
+        for i in range(1, x.shape[1]):
+            torch.maximum(out, torch.add(x[:, i], bias[:, i], out=frame), out=out)
+        return out.masked_fill_(~mask.any(dim=1), 0.0)
 
 
 class MaskedMean(TemporalAggregator):
