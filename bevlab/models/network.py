@@ -28,6 +28,7 @@ from bevlab.geometry import (
     invert_rigid,
     perturb_img_from_bev,
     sample_at,
+    sample_bilinear,
     warp_bev_to_bev,
     warp_image_to_bev,
 )
@@ -98,6 +99,38 @@ class WarpedClip(NamedTuple):
 def _batch_rows(x: torch.Tensor) -> torch.Tensor:
     """``0 .. b-1`` on ``x``'s device: with a ``b`` index tensor, picks one entry per batch row."""
     return torch.arange(x.shape[0], device=x.device)
+
+
+def _memory_format(x: torch.Tensor) -> torch.memory_format:
+    """Channels-last for a channels-last ``b c h w`` tensor, else contiguous."""
+    channels_last = x.is_contiguous(memory_format=torch.channels_last) and not x.is_contiguous()
+    return torch.channels_last if channels_last else torch.contiguous_format
+
+
+def _cat_channels(parts: list[torch.Tensor], memory_format: torch.memory_format) -> torch.Tensor:
+    """``torch.cat(parts, dim=1)`` of ``b c h w`` maps, in ``memory_format``.
+
+    Without autograd, a channels-last part joins a contiguous result by one 2D transposing copy per batch row
+    (``copy_``'s blocked transposition: a ``torch.cat`` of mixed formats is 3-4 x slower, and a BEV decoder
+    built for contiguous inputs slows down on channels-last ones).
+    """
+    if memory_format != torch.contiguous_format or (
+        torch.is_grad_enabled() and any(p.requires_grad for p in parts)
+    ):
+        return torch.cat([p.contiguous(memory_format=memory_format) for p in parts], dim=1)
+    b, _, h, w = parts[0].shape
+    out = parts[0].new_empty((b, sum(p.shape[1] for p in parts), h, w))
+    rows = out.view(b, -1, h * w)
+    start = 0
+    for p in parts:
+        c = p.shape[1]
+        if _memory_format(p) == torch.channels_last:
+            for i in range(b):  # c (h w) <- the transpose of (h w) c
+                rows[i, start : start + c].copy_(p[i].permute(1, 2, 0).reshape(h * w, c).t())
+        else:
+            out[:, start : start + c].copy_(p)
+        start += c
+    return out
 
 
 def _pad_to_8(n: int) -> int:
@@ -271,8 +304,10 @@ class BEVNet(nn.Module):
             fused.append(own)  # b c g8: the reference's own features
             agg4 = self.aggregator4(warped.skip4, warped.mask4)  # b cs g4
             self._check_aggregated("aggregator4", agg4, warped.skip4)
-            skip = torch.cat([agg4, warped.skip4[rows, ref_index]], dim=1)  # b 2cs g4
-            x = torch.cat(fused, dim=1)
+            # the decoder's inputs in the memory format of the encodings (the network's), whatever the warps'
+            memory_format = _memory_format(encoding.features.flatten(0, 1))
+            skip = _cat_channels([agg4, warped.skip4[rows, ref_index]], memory_format)  # b 2cs g4
+            x = _cat_channels(fused, memory_format)
             bev = self.bev_decoder(x, skip)  # b K gh gw
             shape = (b, self.num_outputs, *self.grid.shape)
             self._check("bev", self.bev_decoder, "bev_decoder", "the logits", bev, shape, x)
@@ -297,16 +332,26 @@ class BEVNet(nn.Module):
         flat = encoding.map(lambda v: v.flatten(0, 1))
         # one sampling grid for features and heatmaps: (b t) g8 2 coordinates, (b t) g8 mask
         coords8, mask8 = bev_sampling_grid(img_from_bev_flat, self.grid8, image_hw)
-        feat8 = sample_at(flat.features, coords8)  # (b t) c g8
+        # features and skips: by a gather of pixel vectors (channels-last results) where it pays, i.e. on
+        # channels-last encodings or several frames; a single contiguous frame samples faster with
+        # grid_sample than the gather and the transposition of its result (the same values up to round-off)
+        memory_format = _memory_format(flat.features)
+        gather = memory_format == torch.channels_last or t > 1
+        sample_features = sample_bilinear if gather else sample_at
+        memory_format = torch.channels_last if gather else memory_format
+        feat8 = sample_features(flat.features, coords8)  # (b t) c g8
         if flat.static is not None:
             static8 = sample_at(flat.static.sigmoid(), coords8)  # (b t) s g8
+            # in the features' memory format: a cat of mixed formats transposes (slowly)
+            static8 = static8.contiguous(memory_format=memory_format)
             feat8 = torch.cat([feat8, static8], dim=1)  # (b t) (c + s) g8
         objects8 = None
         if objects is not None:
             ref_coords8 = coords8.unflatten(0, (b, t))[rows, ref_index]  # b g8 2
             objects8 = sample_at(objects.sigmoid(), ref_coords8)  # b o g8
+            objects8 = objects8.contiguous(memory_format=memory_format)
         coords4, mask4 = bev_sampling_grid(img_from_bev_flat, self.grid4, image_hw)
-        skip4 = sample_at(flat.skip, coords4)  # (b t) cs g4
+        skip4 = sample_features(flat.skip, coords4)  # (b t) cs g4
         mask8, mask4 = mask8[:, None], mask4[:, None]  # (b t) 1 g
         return WarpedClip(
             feat8.unflatten(0, (b, t)),
