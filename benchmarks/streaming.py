@@ -8,7 +8,10 @@ frames, and the streaming temporal model (bevlab.inference.BEVStream), plus the 
 - recompute-all: the temporal network's forward on a clip of N frames (reference = the newest), what the
   authors' code does for every new frame;
 - streaming: BEVStream on the temporal network: one encode + warps + BEV decoder per frame;
-- warps: BEVNet.warp alone on an N-frame clip (every grid_sample of a frame, sampling grids included).
+- warps: BEVNet.warp alone on the stream's N buffered encodings (every sample of a frame, sampling grids
+  included).
+
+The variants are timed in turns, by the wall clock and by the thread's CPU time (see bench_size).
 
 Models have random weights (the figures measure the computation, not the accuracy); images are random, poses a
 front camera on a car driving 3 m per frame. ``--memory VARIANT`` measures the peak inference memory of one
@@ -30,12 +33,14 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from benchmarks.common import SIZES, PeakMemory, build_task, device_of, machine, sync  # noqa: E402
-from bevlab.geometry import clip_img_from_bev  # noqa: E402
 from bevlab.inference import BEVStream  # noqa: E402
+from bevlab.models.network import FrameEncoding  # noqa: E402
 from bevlab.testing import forward_camera, front_intrinsics  # noqa: E402
 
 REFERENCE_ONLY = {"class_path": "bevlab.models.ReferenceOnly"}
 PAPER_FPS = 21.0  # the paper's claim (RTX 2080 Ti, 448 x 800)
+TARGET_STREAM_RATIO = 1.15  # issue 20: streaming <= 1.15 x the single-frame model
+TARGET_WARP_SHARE = 0.10  # issue 7 / 20: the warps <= 10 % of a streamed frame
 
 
 def frames(count: int, image_hw: tuple[int, int], device: torch.device, seed: int = 0):
@@ -98,19 +103,31 @@ class Setup:
 def bench_size(name: str, args, device: torch.device) -> dict:
     """Per-frame latencies, their ratios and the warps' share at one size.
 
-    The variants are timed in turns (one frame of each per round), so that a change of the machine's load
-    hits them alike; the figures are the fastest round (``*_ms``; on a shared machine other jobs only add
-    time) and the median (``*_median_ms``).
+    The variants are timed in turns (one call of each per round, the order reversed every other round), so
+    that a change of the machine's load hits them alike. Each call is timed by the wall clock and by the CPU
+    time of the calling thread (``time.thread_time``: with one torch thread, what the call computed, much less
+    sensitive to other jobs than the wall clock; on a GPU only the wall clock means anything). The figures:
+    the fastest round (``*_ms``: on a shared machine other jobs only add time), the median (``*_median_ms``)
+    and the median CPU time (``*_cpu_ms``); ratios and shares of each.
     """
     paper_cpu = name == "paper" and device.type == "cpu"
-    rounds = args.iters if args.iters is not None else (1 if paper_cpu else 10)
-    s = Setup(name, args, device, args.frames + rounds + 2)
+    rounds = args.iters if args.iters is not None else (1 if paper_cpu else 30)
+    s = Setup(name, args, device, args.frames + 2 * rounds + 2)
     fill = 1 if paper_cpu else s.n  # the cost of a frame does not depend on how full the buffer is
     for _ in range(fill):
         s.push("stream")
+    # the warps of a streamed frame, on the stream's own buffered encodings (dtype and memory format)
+    chosen = [s.stream._frames[max(len(s.stream._frames) - s.n + i, 0)] for i in range(s.n)]
+    fields = zip(*(f.encoding for f in chosen), strict=True)
+    enc = FrameEncoding(*(None if v[0] is None else torch.cat(v)[None] for v in fields))  # 1 n ...
+    h = s.temporal.clip_homographies(
+        {
+            "intrinsics": torch.stack([f.intrinsics for f in chosen])[None],
+            "world_from_cam": torch.stack([f.world_from_cam for f in chosen])[None],
+            "ref_index": s.clip["ref_index"],
+        }
+    )
     with torch.inference_mode(), s.stream.autocast_context():
-        enc = s.temporal.encode(s.images[: s.n]).map(lambda v: v[None])  # 1 n ...
-        h = clip_img_from_bev(s.clip["intrinsics"], s.clip["world_from_cam"], s.clip["ref_index"])
         objects = None
         if s.temporal.image_branch is not None:
             objects = s.temporal.image_branch.decode_objects(enc.features[:, -1], enc.skip[:, -1])
@@ -133,27 +150,30 @@ def bench_size(name: str, args, device: torch.device) -> dict:
         "encode": encode,
         "warp": warp,
     }
-    for (
-        key,
-        fn,
-    ) in variants.items():  # warm-up (the stream is warm; a paper-sized clip takes a minute on a CPU)
+    # warm-up (the stream is warm; a paper-sized clip takes a minute on a CPU)
+    for key, fn in variants.items():
         if key != "stream" and not (paper_cpu and key == "recompute"):
             fn()
-    times: dict[str, list[float]] = {key: [] for key in variants}
-    for _ in range(rounds):
-        for key, fn in variants.items():
+    wall: dict[str, list[float]] = {key: [] for key in variants}
+    cpu: dict[str, list[float]] = {key: [] for key in variants}
+    for i in range(rounds):
+        for key, fn in list(variants.items())[:: 1 if i % 2 == 0 else -1]:
             sync(device)
-            start = time.perf_counter()
+            start, start_cpu = time.perf_counter(), time.thread_time()
             fn()
             sync(device)
-            times[key].append(time.perf_counter() - start)
+            wall[key].append(time.perf_counter() - start)
+            cpu[key].append(time.thread_time() - start_cpu)
     result = {"size": name, "image_size": list(s.hw), "frames": s.n, "params_m": s.params_m, "rounds": rounds}
-    for key, values in times.items():
-        result[f"{key}_ms"] = 1000 * min(values)
-        result[f"{key}_median_ms"] = 1000 * statistics.median(values)
-    result["stream_vs_single"] = result["stream_ms"] / result["single_ms"]
-    result["recompute_vs_single"] = result["recompute_ms"] / result["single_ms"]
-    result["warp_share"] = result["warp_ms"] / result["stream_ms"]
+    for key in variants:
+        result[f"{key}_ms"] = 1000 * min(wall[key])
+        result[f"{key}_median_ms"] = 1000 * statistics.median(wall[key])
+        result[f"{key}_cpu_ms"] = 1000 * statistics.median(cpu[key])
+    for suffix in ("", "_median", "_cpu"):
+        stream, single = result[f"stream{suffix}_ms"], result[f"single{suffix}_ms"]
+        result[f"stream_vs_single{suffix}"] = stream / single
+        result[f"recompute_vs_single{suffix}"] = result[f"recompute{suffix}_ms"] / single
+        result[f"warp_share{suffix}"] = result[f"warp{suffix}_ms"] / stream
     return result
 
 
@@ -176,15 +196,28 @@ def report(r: dict) -> list[str]:
     fps = 1000 / r["stream_ms"]
     lines = [
         f"{r['size']}: {h} x {w}, N = {r['frames']}, {r['params_m']} M parameters, "
-        f"fastest of {r['rounds']} rounds",
-        f"  single-frame model   {r['single_ms']:9.1f} ms/frame  {1000 / r['single_ms']:7.2f} FPS",
-        f"  recompute all N      {r['recompute_ms']:9.1f} ms/frame  {1000 / r['recompute_ms']:7.2f} FPS"
-        f"  ({r['recompute_vs_single']:.2f} x single)",
-        f"  streaming (BEVStream){r['stream_ms']:9.1f} ms/frame  {fps:7.2f} FPS"
-        f"  ({r['stream_vs_single']:.2f} x single; target <= 1.3)",
-        f"  of which encode      {r['encode_ms']:9.1f} ms, warps {r['warp_ms']:.1f} ms "
-        f"({100 * r['warp_share']:.1f} % of the frame; target <= 10 %)",
+        f"{r['rounds']} rounds in turns",
+        "                         fastest (wall)        median (wall)   median (CPU time)",
     ]
+    names = {
+        "single": "single-frame model",
+        "recompute": "recompute all N",
+        "stream": "streaming (BEVStream)",
+        "encode": "  of which encode",
+        "warp": "  of which warps",
+    }
+    for key, label in names.items():
+        fastest, median, cpu = r[f"{key}_ms"], r[f"{key}_median_ms"], r[f"{key}_cpu_ms"]
+        lines.append(f"  {label:22s} {fastest:9.1f} ms {median:17.1f} ms {cpu:16.1f} ms")
+    for key, label, target in (
+        ("recompute_vs_single", "recompute / single", "about N"),
+        ("stream_vs_single", "streaming / single", f"target <= {TARGET_STREAM_RATIO}"),
+        ("warp_share", "warps / streamed frame", f"target <= {TARGET_WARP_SHARE:.2f}"),
+    ):
+        lines.append(
+            f"  {label:22s} {r[key]:9.3f} {r[key + '_median']:20.3f} {r[key + '_cpu']:19.3f}     ({target})"
+        )
+    lines.append(f"  streaming: {fps:.2f} FPS (fastest round)")
     if r["size"] == "paper" and r.get("device", "cpu").startswith("cuda"):
         lines.append(f"  paper's claim {PAPER_FPS:.0f} FPS: streaming is {fps / PAPER_FPS:.1f} x that")
     return lines
@@ -201,7 +234,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
     )
     p.add_argument("--frames", type=int, default=5, help="N, frames fused per prediction")
     p.add_argument(
-        "--iters", type=int, default=None, help="timed frames (default 10; 1 at paper size on CPU)"
+        "--iters", type=int, default=None, help="timed rounds (default 30; 1 at paper size on CPU)"
     )
     p.add_argument("--device", default="auto")
     p.add_argument(
