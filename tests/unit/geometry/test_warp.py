@@ -174,3 +174,30 @@ def test_half_precision_inputs_sample_at_float32_positions():
     with torch.autocast("cpu", dtype=torch.bfloat16):
         auto, _ = warp_image_to_bev(columns.to(torch.bfloat16), h, grid, IMAGE_HW, mode="nearest")
     assert torch.equal(auto.float(), expected)
+
+
+def test_sample_bilinear_is_sample_at_up_to_round_off():
+    """The gather of pixel vectors gives grid_sample's values (zeros outside, rejected cells 0) in any input
+    layout and dtype, channels-last, and an infinite pixel outside every footprint stays hidden."""
+    from bevlab.geometry import bev_sampling_grid, sample_at, sample_bilinear
+
+    torch.manual_seed(0)
+    k = make_intrinsics()
+    h = _h(k, make_camera(), make_camera())[None].expand(2, 3, 3)
+    coords, mask = bev_sampling_grid(h, BEVGrid(resolution=1.0), IMAGE_HW)
+    edge = torch.rand(2, 7, 11, 2, dtype=torch.float64) * 2.6 - 1.3  # beyond the borders too
+    for grid in (coords, edge):
+        x = torch.randn(2, 16, 9, 16)
+        expected = sample_at(x, grid)
+        for layout in (x, x.contiguous(memory_format=torch.channels_last)):
+            got = sample_bilinear(layout, grid)
+            assert got.is_contiguous(memory_format=torch.channels_last)
+            assert (got - expected).abs().max() < 1e-5
+        half = sample_bilinear(x.to(torch.bfloat16), grid)
+        assert half.dtype == torch.bfloat16
+        assert (half.float() - sample_at(x.to(torch.bfloat16), grid).float()).abs().max() < 0.05
+    assert torch.equal(sample_bilinear(torch.ones(2, 1, 9, 16), coords)[:, 0] > 0, mask)  # 0 where rejected
+    x = torch.rand(1, 2, 9, 16)
+    x[..., 0, 0] = float("inf")
+    far = torch.full((1, 3, 3, 2), 0.5, dtype=torch.float64)  # nowhere near pixel (0, 0)
+    assert torch.isfinite(sample_bilinear(x, far)).all() and torch.isfinite(sample_at(x, far)).all()

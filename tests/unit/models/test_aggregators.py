@@ -93,3 +93,19 @@ def test_reference_only_takes_one_frame():
         ReferenceOnly()(torch.randn(2, 3, 3, 4, 4), torch.ones(2, 3, 1, 4, 4, dtype=torch.bool))
     with pytest.raises(ValueError, match="expected x b t c h w and mask b t 1 h w"):
         MaskedMax()(torch.randn(2, 3, 3, 4, 4), torch.ones(2, 3, 4, 4, dtype=torch.bool))
+
+
+@settings(max_examples=40, deadline=None)
+@given(clips())
+def test_max_at_inference_equals_the_autograd_path_in_both_memory_formats(clip):
+    x, mask, _ = clip
+    weights = torch.randn(x.shape[0], *x.shape[2:], dtype=x.dtype)
+    grads = []
+    for frames in (x, x.permute(0, 1, 3, 4, 2).contiguous().permute(0, 1, 4, 2, 3)):  # channels-last frames
+        with_grad = frames.clone().requires_grad_()
+        expected = MaskedMax()(with_grad, mask)
+        (expected * weights).sum().backward()
+        grads.append(with_grad.grad)
+        with torch.inference_mode():
+            assert torch.equal(MaskedMax()(frames, mask), expected.detach())
+    assert torch.equal(grads[0], grads[1])
