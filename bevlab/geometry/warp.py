@@ -14,7 +14,7 @@ import torch
 import torch.nn.functional as F
 
 from bevlab.geometry.grid import BEVGrid
-from bevlab.geometry.homography import MIN_DEPTH, project_bev
+from bevlab.geometry.homography import MIN_DEPTH, _cell_points
 
 
 def _normalise(coord: torch.Tensor, size: int) -> torch.Tensor:
@@ -43,10 +43,13 @@ def bev_sampling_grid(
         ``coords`` ``n h w 2`` (float64, ``grid_sample`` convention) and ``mask`` ``n h w`` (bool, the FOV:
         in front of the camera and inside the image).
     """
-    uv, depth = project_bev(img_from_bev, grid)
+    # project_bev without its guard against a zero depth: such a cell is rejected below whatever its uv
+    cells = _cell_points(grid, img_from_bev.device)  # h w 3
+    q = torch.einsum("...ij,hwj->...hwi", img_from_bev.to(torch.float64), cells)
+    depth = q[..., 2]
     height, width = image_hw
     # _normalise on both coordinates at once, in place (the same operations, so the same values)
-    coords = uv.mul_(2.0).add_(1.0).div_(uv.new_tensor([width, height])).sub_(1.0)
+    coords = q[..., :2].div(q[..., 2:]).mul_(2.0).add_(1.0).div_(q.new_tensor([width, height])).sub_(1.0)
     mask = ((coords >= -1) & (coords < 1)).all(dim=-1).logical_and_(depth > min_depth)
     # keep rejected cells far outside so that nothing leaks in through bilinear footprints
     return coords.masked_fill_(~mask[..., None], -2.0), mask
@@ -121,25 +124,24 @@ _PAD = 2
 def _bilinear_taps(coords: torch.Tensor, h: int, w: int) -> tuple[torch.Tensor, torch.Tensor]:
     """Rows of the padded ``n (h + 4) (w + 4)`` table and weights of the 4 bilinear taps of every cell.
 
-    Returns ``(n oh ow) 4`` int64 rows and float32 weights, taps (y0, x0), (y0, x1), (y1, x0), (y1, x1).
+    Returns ``(n oh ow) 4`` int32 rows and float32 weights, taps (y0, x0), (y0, x1), (y1, x0), (y1, x1).
     A position beyond the map's zero padding is clamped to it: its four taps all read zeros.
     """
     n, oh, ow = coords.shape[:3]
     dev = coords.device
-    size = torch.tensor([w, h], dtype=torch.float64, device=dev).view(2, 1, 1, 1)
     # x and y planes (2 n oh ow), grid_sample's unnormalisation (align_corners=False): ((g + 1) size - 1) / 2
-    p = torch.empty((2, n, oh, ow), dtype=torch.float64, device=dev)
-    torch.addcmul(size / 2 - 0.5, coords.to(torch.float64).permute(3, 0, 1, 2), size / 2, out=p)
-    p = p.clamp_(torch.full_like(size, -_PAD), size)
+    p = coords.to(torch.float64).permute(3, 0, 1, 2).contiguous()
+    for plane, size in zip(p, (w, h), strict=True):
+        plane.mul_(size / 2).add_(size / 2 - 0.5).clamp_(-_PAD, size)
     p0 = p.floor()
-    fx, fy = (p - p0).to(torch.float32)
-    x0, y0 = p0.long().add_(_PAD)
+    fx, fy = (p - p0).to(torch.float32).view(2, -1)
+    x0, y0 = p0.to(torch.int32).add_(_PAD)
     padded_w = w + 2 * _PAD
-    base = torch.arange(n, device=dev).mul_((h + 2 * _PAD) * padded_w).view(n, 1, 1)
+    rows = (h + 2 * _PAD) * padded_w  # of a frame
+    base = torch.arange(0, n * rows, rows, dtype=torch.int32, device=dev).view(n, 1, 1)
     r00 = y0.mul_(padded_w).add_(x0).add_(base).view(-1, 1)  # (n oh ow) 1
-    index = r00 + torch.tensor([0, 1, padded_w, padded_w + 1], device=dev)
-    gy, gx = (1.0 - fy).view(-1), (1.0 - fx).view(-1)
-    fy, fx = fy.view(-1), fx.view(-1)
+    index = r00 + torch.tensor([0, 1, padded_w, padded_w + 1], dtype=torch.int32, device=dev)
+    gy, gx = 1.0 - fy, 1.0 - fx
     weight = torch.empty((n * oh * ow, 4), dtype=torch.float32, device=dev)
     for k, (a, b) in enumerate(((gy, gx), (gy, fx), (fy, gx), (fy, fx))):
         torch.mul(a, b, out=weight[:, k])
