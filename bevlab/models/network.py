@@ -332,11 +332,13 @@ class BEVNet(nn.Module):
         flat = encoding.map(lambda v: v.flatten(0, 1))
         # one sampling grid for features and heatmaps: (b t) g8 2 coordinates, (b t) g8 mask
         coords8, mask8 = bev_sampling_grid(img_from_bev_flat, self.grid8, image_hw)
-        # features and skips: by a gather of pixel vectors (channels-last results) where it pays, i.e. on
-        # channels-last encodings or several frames; a single contiguous frame samples faster with
-        # grid_sample than the gather and the transposition of its result (the same values up to round-off)
+        # features and skips: by a gather of pixel vectors (channels-last results) where it pays on a CPU,
+        # i.e. on channels-last encodings or several frames; a single contiguous frame samples faster with
+        # grid_sample than the gather and the transposition of its result (the same values up to round-off).
+        # Other devices keep grid_sample (the gather is not measured there).
         memory_format = _memory_format(flat.features)
-        gather = memory_format == torch.channels_last or t > 1
+        cpu = flat.features.device.type == "cpu"
+        gather = cpu and (memory_format == torch.channels_last or t > 1)
         sample_features = sample_bilinear if gather else sample_at
         memory_format = torch.channels_last if gather else memory_format
         feat8 = sample_features(flat.features, coords8)  # (b t) c g8
