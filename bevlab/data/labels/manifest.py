@@ -307,33 +307,26 @@ def total_stats(
 def sample_stats(pon: np.ndarray, bevlab: np.ndarray, layout: LabelLayout = NUSCENES_LAYOUT) -> SceneStats:
     """Class counts of one keyframe's two label files (see :class:`SceneStats`).
 
-    Counted on a histogram of the label values (a keyframe holds few distinct ones), not per bit plane.
+    Counted bit by bit on the values of the cells each count is over, not on a histogram of the values (PON's
+    15 bits would take 32768 bins).
     """
-    pon_cells, pon_bits = _histogram(pon)  # v, v 16
-    pon_valid = ~pon_bits[:, layout.pon_ignore_bit]
-    pon_counts = pon_cells[pon_valid] @ pon_bits[pon_valid]
-    cells, bits = _histogram(bevlab)
-    fov, occluded, unmapped = bits[:, BIT_FOV], bits[:, BIT_OCCLUDED], bits[:, BIT_UNMAPPED]
-    visible = fov & ~occluded & ~unmapped
-    fov_valid = fov & ~unmapped
-    counts = cells[visible] @ bits[visible]
+    assert BIT_OCCLUDED == BIT_FOV + 1 and BIT_UNMAPPED == BIT_FOV + 2
+    pon = np.asarray(pon, dtype=np.uint16).ravel()
+    valid = pon[(pon >> layout.pon_ignore_bit) & 1 == 0]  # the values of the PON file's non-ignored cells
+    bevlab = np.asarray(bevlab, dtype=np.uint16).ravel()
+    flags = (bevlab >> BIT_FOV) & 0b111  # bit 0 FOV, 1 occluded, 2 unmapped
+    visible = bevlab[flags == 0b001]  # in the FOV, neither occluded nor unmapped
+    occluded = int(np.count_nonzero(flags == 0b011))  # in the FOV and occluded, not unmapped
+    pon_counts = {name: _bit_count(valid, k) for k, name in enumerate(layout.pon_classes)}
+    static_counts = {name: _bit_count(visible, k) for k, name in enumerate(layout.static_classes)}
     return SceneStats(
         samples=1,
-        pon=ClassCounts(
-            int(pon_cells[pon_valid].sum()),
-            {name: int(pon_counts[k]) for k, name in enumerate(layout.pon_classes)},
-        ),
-        static_visible=ClassCounts(
-            int(cells[visible].sum()), {name: int(counts[k]) for k, name in enumerate(layout.static_classes)}
-        ),
-        occlusion_fov=ClassCounts(
-            int(cells[fov_valid].sum()), {OCCLUSION: int(cells[fov_valid & occluded].sum())}
-        ),
+        pon=ClassCounts(len(valid), pon_counts),
+        static_visible=ClassCounts(len(visible), static_counts),
+        occlusion_fov=ClassCounts(len(visible) + occluded, {OCCLUSION: occluded}),
     )
 
 
-def _histogram(label: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Cells ``(v,)`` int64 of each distinct value of a uint16 label, and the value's bits ``(v, 16)``."""
-    counts = np.bincount(np.asarray(label, dtype=np.uint16).ravel(), minlength=1)
-    values = np.flatnonzero(counts)
-    return counts[values], ((values[:, None] >> np.arange(16)) & 1).astype(bool)
+def _bit_count(values: np.ndarray, bit: int) -> int:
+    """How many of the uint16 ``values`` have ``bit`` set."""
+    return int(np.count_nonzero(values & np.uint16(1 << bit)))
