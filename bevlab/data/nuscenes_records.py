@@ -298,6 +298,8 @@ def _numbers_key(value) -> tuple | str | None:
 
     Equal keys give equal float64 arrays, hence equal checked results; ``None`` is checked every time.
     """
+    if type(value) is list and all(type(v) is float for v in value):  # what JSON tables hold
+        return tuple(map(float.hex, value))
     if type(value) is float or type(value) is int:
         try:
             return float(value).hex()  # as np.asarray(value, dtype=np.float64) converts it
