@@ -108,10 +108,10 @@ def load_base(base: Path) -> list[_BaseLog]:
         for lid in list_logs(base / split):
             d = base / split / lid
             sweeps = sorted(int(p.stem) for p in (d / "sensors" / "lidar").glob("*.feather"))
-            out.append(_BaseLog(split, lid, sweeps, pd.read_feather(d / "city_SE3_egovehicle.feather"),
-                                pd.read_feather(d / "annotations.feather"),
-                                pd.read_feather(d / "calibration" / "intrinsics.feather"),
-                                pd.read_feather(d / "calibration" / "egovehicle_SE3_sensor.feather")))  # fmt: skip
+            tables = [pd.read_feather(d / name) for name in (
+                "city_SE3_egovehicle.feather", "annotations.feather", "calibration/intrinsics.feather",
+                "calibration/egovehicle_SE3_sensor.feather")]  # fmt: skip
+            out.append(_BaseLog(split, lid, sweeps, *tables))
     return sorted(out, key=lambda b: b.sweeps[0])
 
 
@@ -133,8 +133,9 @@ def _interpolate(poses: pd.DataFrame, t: np.ndarray) -> pd.DataFrame:
     qi = (1 - a) * q[k] + a * q1
     qi /= np.linalg.norm(qi, axis=1, keepdims=True)
     xyz = (1 - a) * tr[k] + a * tr[k1]
-    return pd.DataFrame({"timestamp_ns": t.astype(np.int64), "qw": qi[:, 0], "qx": qi[:, 1], "qy": qi[:, 2],
-                         "qz": qi[:, 3], "tx_m": xyz[:, 0], "ty_m": xyz[:, 1], "tz_m": xyz[:, 2]})  # fmt: skip
+    columns = {"qw": qi[:, 0], "qx": qi[:, 1], "qy": qi[:, 2], "qz": qi[:, 3],
+               "tx_m": xyz[:, 0], "ty_m": xyz[:, 1], "tz_m": xyz[:, 2]}  # fmt: skip
+    return pd.DataFrame({"timestamp_ns": t.astype(np.int64), **columns})
 
 
 def _calibration(b: _BaseLog, cameras: tuple[str, ...]) -> tuple[pd.DataFrame, pd.DataFrame]:
@@ -157,16 +158,19 @@ def _calibration(b: _BaseLog, cameras: tuple[str, ...]) -> tuple[pd.DataFrame, p
     return intr, pd.concat([pd.DataFrame(rows), lidars], ignore_index=True)
 
 
-def write_log(base_root: Path, b: _BaseLog, split_dir: Path, lid: str, t0: int, cameras: tuple[str, ...]) -> dict:
+def write_log(
+    base_root: Path, b: _BaseLog, split_dir: Path, lid: str, t0: int, cameras: tuple[str, ...]
+) -> dict[str, int]:
     """Write scale log ``lid`` replaying base log ``b`` from time ``t0`` (ns); returns its counts."""
     src, dst = base_root / b.dir, split_dir / lid
     n = len(b.sweeps)
     sweep_ts = t0 + SWEEP_NS * np.arange(n, dtype=np.int64)
-    (dst / "sensors" / "lidar").mkdir(parents=True, exist_ok=True)
+    lidar = dst / "sensors" / "lidar"
+    lidar.mkdir(parents=True, exist_ok=True)
     for k, ts in enumerate(sweep_ts):
-        _link(src / "sensors" / "lidar" / f"{b.sweeps[k]}.feather", dst / "sensors" / "lidar" / f"{ts}.feather")
+        _link(src / "sensors" / "lidar" / f"{b.sweeps[k]}.feather", lidar / f"{ts}.feather")
     stamps = [sweep_ts]
-    for c, cam in enumerate(cameras):
+    for cam in cameras:
         folder = dst / "sensors" / "cameras" / cam
         folder.mkdir(parents=True, exist_ok=True)
         offset = RING_CAMERAS.index(cam) * 1_000_000
@@ -200,7 +204,9 @@ def _label_base(out: Path, base_root: Path, base: list[_BaseLog], workers: int) 
     for split in sorted({b.split for b in base}):
         manifest = read_manifest(labels / split)
         if manifest is None or not manifest.complete:
-            prepare_argoverse2(base_root, split, labels / split, camera=CAMERA, workers=workers, progress=False)
+            prepare_argoverse2(
+                base_root, split, labels / split, camera=CAMERA, workers=workers, progress=False
+            )
     return labels
 
 

@@ -77,7 +77,8 @@ def test_av2_reads_it(scale_root):
     assert cam.height_px == TINY_BASE.av2_image_size[0]
     ann = read_feather(root / "train" / lid / "annotations.feather")
     assert set(ann["timestamp_ns"]) <= set(lidar)
-    assert Sweep.from_feather(root / "train" / lid / "sensors" / "lidar" / f"{lidar[0]}.feather").xyz.shape[1] == 3
+    sweep = root / "train" / lid / "sensors" / "lidar" / f"{lidar[0]}.feather"
+    assert Sweep.from_feather(sweep).xyz.shape[1] == 3
     assert ArgoverseStaticMap.from_map_dir(root / "train" / lid / "map", build_raster=False).log_id == lid
 
 
