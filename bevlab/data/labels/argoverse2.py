@@ -1,19 +1,21 @@
 """Argoverse 2 label generation (``bevlab prepare argoverse2``): both label files for every camera frame.
 
 Reads one split of an Argoverse 2 Sensor Dataset (``<root>/<split>/<log_id>/``) with av2's own loaders (pose
-and calibration tables, ``PinholeCamera``, ``Sweep``, ``ArgoverseStaticMap``, the ground-height raster,
-``SynchronizationDB``). A *frame* is a LiDAR sweep (every ``every``-th of the log) together with the camera
-image av2's synchronisation pairs with it; sweeps without such an image are left out. Each frame's labels are
-on the BEV grid (docs/protocol.md) in that camera's frame, over the frame's *ground frame*: its ego frame at
-the image's timestamp, lowered onto the road (see :meth:`Av2Log.city_from_ground`). Written to
-``<out>/pon/<log_id>/<camera>/<image ts>.png`` and ``<out>/bevlab/...`` with
-:data:`~bevlab.data.protocol.ARGOVERSE2_LAYOUT`, atomically, parallel over logs, resumable, with a manifest
-and per-log class statistics (:mod:`bevlab.data.labels.folder`). See docs/labels.md.
+and calibration tables, ``PinholeCamera``, ``Sweep``, ``ArgoverseStaticMap``, the ground-height raster). A
+*frame* is a LiDAR sweep (every ``every``-th of the log) together with the camera image that av2's
+``SynchronizationDB`` rule pairs with it (:func:`log_frames`); sweeps without such an image are left out.
+Each frame's labels are on the BEV grid (docs/protocol.md) in that camera's frame, over the frame's *ground
+frame*: its ego frame at the image's timestamp, lowered onto the road (see
+:meth:`Av2Log.city_from_ground`). Written to ``<out>/pon/<log_id>/<camera>/<image ts>.png`` and
+``<out>/bevlab/...`` with :data:`~bevlab.data.protocol.ARGOVERSE2_LAYOUT`, atomically, parallel over logs,
+resumable, with a manifest and per-log class statistics (:mod:`bevlab.data.labels.folder`). See
+docs/labels.md.
 """
 
 from __future__ import annotations
 
 import logging
+import os
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -84,27 +86,51 @@ def list_logs(split_dir: Path) -> list[str]:
 def log_frames(split_dir: str | Path, log_id: str, camera: str, every: int = 1) -> list[Av2Frame]:
     """Every ``every``-th LiDAR sweep of a log that has a synchronised ``camera`` image, in time order.
 
-    av2's ``SynchronizationDB`` pairs a sweep with the camera image within half a camera period; a sweep
-    without one is left out.
+    A sweep is paired with the ``camera`` image closest in time (the earlier one on a tie) when it is within
+    half a camera period (25 ms), av2's ``SynchronizationDB.get_closest_cam_channel_timestamp`` rule; a sweep
+    without one is left out. Only the log's LiDAR folder and that camera's folder are listed (av2's database
+    lists all nine cameras' folders: on a full split most of ``Argoverse2DataModule.setup``'s time).
 
     Raises:
         ValueError: the log has no LiDAR sweeps.
     """
-    from av2.utils.synchronization_database import SynchronizationDB
-
     split_dir = Path(split_dir)
     lidar_dir = split_dir / log_id / "sensors" / "lidar"
-    stamps = sorted(int(p.stem) for p in lidar_dir.glob("*.feather"))
-    if not stamps:
+    stamps = _timestamps(lidar_dir, ".feather")
+    if not len(stamps):
         raise ValueError(f"log {log_id}: no LiDAR sweeps in {lidar_dir}")
-    sdb = SynchronizationDB(str(split_dir), collect_single_log_id=log_id)
+    camera_dir = split_dir / log_id / "sensors" / "cameras" / camera
+    images = _timestamps(camera_dir, ".jpg")
     frames = []
-    for ts in stamps[::every]:
-        cam_ts = sdb.get_closest_cam_channel_timestamp(ts, camera, log_id)
-        if cam_ts is not None:
-            image = split_dir / log_id / "sensors" / "cameras" / camera / f"{cam_ts}.jpg"
-            frames.append(Av2Frame(log_id, camera, ts, int(cam_ts), image))
+    if not len(images):
+        return frames
+    sweeps = stamps[::every]
+    after = np.searchsorted(images, sweeps)  # images[after - 1] < sweep <= images[after]
+    left, right = np.clip(after - 1, 0, len(images) - 1), np.clip(after, 0, len(images) - 1)
+    closest = np.where(np.abs(images[right] - sweeps) < np.abs(sweeps - images[left]), right, left)
+    for ts, cam_ts in zip(sweeps.tolist(), images[closest].tolist(), strict=True):
+        if abs(cam_ts - ts) <= MAX_SYNC_NS:
+            frames.append(Av2Frame(log_id, camera, ts, cam_ts, camera_dir / f"{cam_ts}.jpg"))
     return frames
+
+
+MAX_SYNC_NS = 25_000_000
+"""Largest sweep-to-image time difference of a frame: half the 20 Hz camera period (av2's
+``SynchronizationDB.MAX_LIDAR_RING_CAM_TIMESTAMP_DIFF``, the same for its stereo cameras)."""
+
+
+def _timestamps(folder: Path, suffix: str) -> np.ndarray:
+    """Sorted int64 timestamps of the ``<ns><suffix>`` files of ``folder``; none for a missing folder.
+
+    As in av2, the timestamp is the last ``_``-separated part of the name; hidden files (``glob``'s rule) and
+    other suffixes are left out.
+    """
+    try:
+        with os.scandir(folder) as entries:
+            names = [e.name for e in entries if e.name.endswith(suffix) and not e.name.startswith(".")]
+    except FileNotFoundError:
+        names = []
+    return np.sort(np.array([int(n[: -len(suffix)].split("_")[-1]) for n in names], dtype=np.int64))
 
 
 _MAP_VERTICES = {
