@@ -162,8 +162,9 @@ class Av2Log:
             DataError: a calibration or pose file is missing or holds a broken value.
             ConfigError: the log has no ``camera``.
         """
-        from av2.geometry.camera.pinhole_camera import PinholeCamera
-        from av2.utils.io import read_city_SE3_ego, read_feather
+        from av2.geometry.camera.pinhole_camera import Intrinsics, PinholeCamera
+        from av2.geometry.geometry import quat_to_mat
+        from av2.utils.io import read_ego_SE3_sensor, read_feather
 
         self.dir = Path(split_dir) / log_id
         self.log_id, self.camera = log_id, camera
@@ -182,8 +183,13 @@ class Av2Log:
                 field="camera",
             )
         intrinsics_file = self.dir / "calibration" / "intrinsics.feather"
-        try:
-            pinhole = PinholeCamera.from_feather(self.dir, camera)
+        try:  # PinholeCamera.from_feather's construction, on the table read above (not read again)
+            params = calib.loc[camera]
+            intrinsics = Intrinsics(
+                fx_px=params["fx_px"], fy_px=params["fy_px"], cx_px=params["cx_px"], cy_px=params["cy_px"],
+                width_px=int(params["width_px"]), height_px=int(params["height_px"]),
+            )  # fmt: skip
+            pinhole = PinholeCamera(read_ego_SE3_sensor(self.dir)[camera], intrinsics, camera)
         except (KeyError, ValueError, IndexError) as err:
             raise DataError(
                 f"the calibration of {camera} is malformed ({type(err).__name__}: {err})",
@@ -210,18 +216,23 @@ class Av2Log:
             raise DataError(f"the pose of {camera} holds NaN or inf",
                             path=self.dir / "calibration" / "egovehicle_SE3_sensor.feather", field=camera,
                             hint=RESTORE)  # fmt: skip
-        self._poses = read_city_SE3_ego(self.dir)
+        # av2's read_city_SE3_ego, without an SE3 object per row (real logs have ~2700 rows, ~30 are used)
+        poses = read_feather(self.dir / "city_SE3_egovehicle.feather")
+        self._rotations = quat_to_mat(poses.loc[:, ["qw", "qx", "qy", "qz"]].to_numpy())  # n 3 3
+        self._translations = poses.loc[:, ["tx_m", "ty_m", "tz_m"]].to_numpy()  # n 3
+        self._pose_row = {ts: i for i, ts in enumerate(poses["timestamp_ns"].to_numpy().tolist())}
         self._ground_warned = False
 
     # geometry
     def city_from_ego(self, timestamp_ns: int) -> np.ndarray:
         """``(4, 4)`` ego pose at a sensor timestamp (exact, like av2's ``get_city_SE3_ego``)."""
-        pose = self._poses.get(int(timestamp_ns))
+        row = self._pose_row.get(int(timestamp_ns))
         path = self.dir / "city_SE3_egovehicle.feather"
-        if pose is None:
+        if row is None:
             raise DataError(f"no ego pose at timestamp {timestamp_ns}", path=path, field="timestamp_ns",
                             hint=RESTORE)  # fmt: skip
-        matrix = np.asarray(pose.transform_matrix, dtype=np.float64)
+        matrix = np.eye(4)  # av2's SE3.transform_matrix
+        matrix[:3, :3], matrix[:3, 3] = self._rotations[row], self._translations[row]
         if not np.isfinite(matrix).all():
             raise DataError(f"the ego pose at timestamp {timestamp_ns} holds NaN or inf", path=path,
                             field="tx_m, ty_m, tz_m, qw, qx, qy, qz", hint=RESTORE)  # fmt: skip

@@ -142,7 +142,7 @@ def test_frames_pair_sweeps_with_images_within_half_a_camera_period(tmp_path):
 
 
 def test_frames_pair_like_avs_synchronization_database(tmp_path):
-    """log_frames lists one camera's folder but pairs exactly as av2's SynchronizationDB (ties, 25 ms edge)."""
+    """log_frames lists one camera's folder but pairs like av2's SynchronizationDB (ties, the 25 ms edge)."""
     from av2.utils.synchronization_database import SynchronizationDB
 
     rng = np.random.default_rng(0)
@@ -153,8 +153,8 @@ def test_frames_pair_like_avs_synchronization_database(tmp_path):
     for ts in sweeps:
         (log / "sensors" / "lidar" / f"{ts}.feather").touch()
     images = 1_000_000_000 + 50_000_000 * np.arange(80) + rng.integers(-20_000_000, 20_000_000, 80)
-    images = np.concatenate([images[rng.random(80) > 0.2], [sweeps[3] + 7, sweeps[3] - 7, sweeps[9] + 25_000_000,
-                                                           sweeps[11] - 25_000_001]])  # fmt: skip
+    edge = [sweeps[3] + 7, sweeps[3] - 7, sweeps[9] + 25_000_000, sweeps[11] - 25_000_001]  # ties, 25 ms
+    images = np.concatenate([images[rng.random(80) > 0.2], edge])
     for name in ("ring_front_center", "ring_side_left"):
         (cams / name).mkdir(parents=True)
     for ts in np.unique(images):
@@ -165,6 +165,7 @@ def test_frames_pair_like_avs_synchronization_database(tmp_path):
     for every in (1, 3):
         expected = [(int(ts), sdb.get_closest_cam_channel_timestamp(int(ts), "ring_front_center", "log0"))
                     for ts in sorted(sweeps)[::every]]  # fmt: skip
-        ours = [(f.lidar_ts, f.image_ts) for f in log_frames(tmp_path / "split", "log0", "ring_front_center", every)]
+        frames = log_frames(tmp_path / "split", "log0", "ring_front_center", every)
+        ours = [(f.lidar_ts, f.image_ts) for f in frames]
         assert ours == [(ts, int(cam)) for ts, cam in expected if cam is not None]
     assert log_frames(tmp_path / "split", "log0", "ring_rear_left") == []  # no folder: no frame

@@ -235,3 +235,21 @@ def test_data_module_clips_of_the_real_log(real, tmp_path):
     assert (
         item["image_labels"].shape == (2, 4, 16, 12) and item["image_labels"][:, 0, -4:].float().mean() > 0.5
     )
+
+
+def test_log_geometry_is_avs_bit_for_bit(real):
+    """Av2Log reads the pose and calibration tables itself (no SE3 object per pose row): every one of the
+    log's 2706 poses and the camera are av2's own (read_city_SE3_ego, PinholeCamera.from_feather), exactly."""
+    from av2.geometry.camera.pinhole_camera import PinholeCamera
+    from av2.utils.io import read_city_SE3_ego
+
+    log_dir = real[0]
+    data = Av2Log(log_dir.parent, LOG, CAMERA)
+    poses = read_city_SE3_ego(log_dir)
+    assert len(poses) == 2706
+    for ts, pose in poses.items():
+        np.testing.assert_array_equal(data.city_from_ego(int(ts)), pose.transform_matrix)
+    camera = PinholeCamera.from_feather(log_dir, CAMERA)
+    np.testing.assert_array_equal(data.intrinsics, camera.intrinsics.K)
+    np.testing.assert_array_equal(data.ego_from_cam, camera.ego_SE3_cam.transform_matrix)
+    assert data.image_hw == (camera.height_px, camera.width_px)
