@@ -36,7 +36,10 @@ def build_parser() -> CommandParser:
         help="size: tiny (unit tests), small (quickstart), benchmark (ablation reproduction), "
         "study (the CPU ablation study: kerbs, street furniture, kerb-side parking, soft far field), scale "
         "(nuScenes v1.0-trainval's record counts and shape for start-up and memory measurements: 850 scenes, "
-        "or --scenes N of the same shape; images and sweeps shared, see bevlab.data.synth.scale)",
+        "or --scenes N of the same shape; images and sweeps shared, see bevlab.data.synth.scale; with "
+        "--format av2 the Argoverse 2 sensor dataset's: 700 train + 150 val logs of 156 sweeps at 10 Hz and "
+        "20 Hz ring cameras, or --scenes N train logs, with their label folders, see "
+        "bevlab.data.synth.av2_scale)",
     )
     parser.add_argument(
         "--scenes", type=int, default=None, help="number of scenes / logs (overrides the preset)"
@@ -102,12 +105,18 @@ def _scale(cfg, out, start: float) -> int:
     from bevlab.data.synth.runner import SynthError
     from bevlab.data.synth.scale import TRAINVAL_COUNTS, write_scale
 
-    if cfg.format != "nuscenes":
-        raise SynthError("synth: --preset scale writes the nuScenes format only (--format nuscenes)")
     if cfg.samples_per_scene is not None or cfg.image_size is not None:
         raise SynthError(
-            "synth: --preset scale has the trainval shape: no --samples-per-scene / --image-size"
+            "synth: --preset scale has the real dataset's shape: no --samples-per-scene / --image-size"
         )
+    if cfg.format == "av2":
+        from bevlab.data.synth.av2_scale import SPLIT_LOGS, write_av2_scale
+
+        logs = cfg.scenes or SPLIT_LOGS["train"]
+        val_logs = max(1, round(logs * SPLIT_LOGS["val"] / SPLIT_LOGS["train"]))
+        counts = write_av2_scale(out, logs=logs, val_logs=val_logs, seed=cfg.seed, workers=cfg.workers)
+        log.info("scale Argoverse 2 root ready at %s (%.1f s): %s", out, time.perf_counter() - start, counts)
+        return 0
     counts = write_scale(
         out,
         scenes=cfg.scenes or TRAINVAL_COUNTS["scene"],
