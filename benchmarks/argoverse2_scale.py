@@ -96,10 +96,11 @@ def loading_child(root: str, batches: int, workers: list[int]) -> None:
     out["setup_cpu_s"] = time.process_time()
     del dm
     gc.collect()
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     dm = Argoverse2DataModule(root=root, num_workers=0, batch_size=2)
     dm.setup("fit")
     out["setup_again_s"] = time.perf_counter() - start
+    out["setup_again_cpu_s"] = time.process_time() - cpu
     out["train_clips"] = len(dm.dataset("train"))
     out["train_logs"] = len(dm.dataset("train").scenes)
     out["train_frames"] = sum(len(v) for v in dm.dataset("train").scenes.values())
@@ -156,7 +157,8 @@ def loading(root: Path, batches: int, workers: list[int], tag: str) -> dict:
     row(f"[{tag}] Argoverse2DataModule.setup ({r['train_logs']} train logs, {r['train_frames']} frames, "
         f"{r['train_clips']} clips)", f"{r['setup_s']:.1f} s (CPU incl. imports {r['setup_cpu_s']:.1f} s)",
         f"< {SETUP_BOUND_S:.0f} s", _ok(r["setup_s"] < SETUP_BOUND_S))  # fmt: skip
-    row(f"[{tag}] setup again (no index cache; warm file cache)", f"{r['setup_again_s']:.1f} s",
+    row(f"[{tag}] setup again (no index cache; warm file cache)",
+        f"{r['setup_again_s']:.1f} s (CPU {r['setup_again_cpu_s']:.1f} s)",
         f"< {SETUP_BOUND_S:.0f} s", _ok(r["setup_again_s"] < SETUP_BOUND_S))  # fmt: skip
     row(f"[{tag}] peak RSS of the process (setups, batches)", f"{r['peak_rss_mb']:.0f} MiB", "")
     m = r["main_after_setup"]
