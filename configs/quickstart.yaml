@@ -2,7 +2,7 @@
 # the built-in synthetic world (generated with its labels into `synthetic` of the data home on first use:
 # $BEVLAB_DATA, default ~/.cache/bevlab; docs/data.md).
 #   bevlab fit --config configs/quickstart.yaml
-# Trains in about 11 minutes on 2 CPU cores (first use included) and prints the per-class IoU table (visible and
+# Trains in about 10 minutes on 2 CPU cores (first use included) and prints the per-class IoU table (visible and
 # FOV settings) after every validation. Metrics and drawings of validation samples go to runs/quickstart/
 # (TensorBoard: `tensorboard --logdir runs`; --config configs/trainer/csv_logger.yaml for CSV files instead).
 seed_everything: 0
