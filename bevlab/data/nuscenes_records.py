@@ -50,13 +50,22 @@ def load_nuscenes(dataroot: str | Path, version: str):
     )
 
 
-def load_tables(dataroot: str | Path, version: str, tables: Sequence[str] = TABLE_NAMES) -> NuScenesTables:
+def load_tables(
+    dataroot: str | Path,
+    version: str,
+    tables: Sequence[str] = TABLE_NAMES,
+    keyframes_only: bool = False,
+    channels: Sequence[str] | None = None,
+) -> NuScenesTables:
     """The tables as :class:`NuScenesTables`: the devkit's records, read without importing it.
 
-    Label generation reads all 13; a camera-keyframe index only :data:`CAMERA_INDEX_TABLES`. Errors as
-    :func:`load_nuscenes`.
+    Label generation reads all 13 (the keyframes of its cameras and LiDAR); a camera-keyframe index only
+    :data:`CAMERA_INDEX_TABLES` (the keyframes of its camera). ``keyframes_only`` and ``channels``: as
+    :class:`NuScenesTables`. Errors as :func:`load_nuscenes`.
     """
-    return _load_checked(lambda: NuScenesTables(dataroot, version, tables), dataroot, version)
+    return _load_checked(
+        lambda: NuScenesTables(dataroot, version, tables, keyframes_only, channels), dataroot, version
+    )
 
 
 def _load_checked(load: Callable, dataroot: str | Path, version: str):

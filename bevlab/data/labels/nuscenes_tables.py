@@ -6,7 +6,9 @@ same 13 JSON tables with the ``json`` module and builds the devkit's token index
 (``sample['data']``, ``sample['anns']``, ``sample_annotation['category_name']``, ``sample_data['channel']``
 and ``['sensor_modality']``), so records are the dicts ``NuScenes`` would hold and ``get(table, token)``
 behaves like ``NuScenes.get`` (a ``KeyError`` for a missing token). The data modules' camera index reads
-only :data:`CAMERA_INDEX_TABLES`. Where the devkit itself is wanted (the tests' independent checks),
+only :data:`CAMERA_INDEX_TABLES`, and of ``sample_data`` and ``ego_pose`` only the records of its camera's
+keyframes (``keyframes_only``, ``channels``); label generation only the keyframes of its cameras and LiDAR.
+Where the devkit itself is wanted (the tests' independent checks),
 :func:`bevlab.data.nuscenes_records.load_nuscenes` loads ``NuScenes``.
 
 Also here, for the same reason: the devkit's ``category_to_detection_name``, ``LidarPointCloud.from_file``
@@ -16,10 +18,13 @@ and ``Box.bottom_corners`` (vectorised), computing exactly what the devkit compu
 from __future__ import annotations
 
 import json
+import logging
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+
+log = logging.getLogger("bevlab.data")
 
 TABLE_NAMES: tuple[str, ...] = (
     "category",
@@ -78,13 +83,28 @@ class NuScenesTables:
         tables: the tables to load (default all 13, as ``NuScenes``; :data:`CAMERA_INDEX_TABLES` for a
             camera-keyframe index). The reverse index covers what they hold: ``sample['anns']`` and
             ``sample_annotation['category_name']`` only with the annotation tables.
+        keyframes_only: keep only the keyframe ``sample_data`` records (``is_key_frame``) and the
+            ``ego_pose`` records they refer to (``ego_pose_token``): the same dicts, in file order, as
+            filtering the whole tables, read without parsing the rest
+            (:mod:`bevlab.data.labels.nuscenes_keyframes`; about 10 times faster on v1.0-trainval). Needs
+            ``sample_data``, ``sensor`` and ``calibrated_sensor``; ``sample['data']`` then names what is kept.
+        channels: with ``keyframes_only``, keep only the keyframes of these sensor channels (e.g.
+            ``["CAM_FRONT"]``); ``None``: every channel.
     """
 
-    def __init__(self, dataroot: str | Path, version: str, tables: Sequence[str] = TABLE_NAMES) -> None:
+    def __init__(
+        self,
+        dataroot: str | Path,
+        version: str,
+        tables: Sequence[str] = TABLE_NAMES,
+        keyframes_only: bool = False,
+        channels: Sequence[str] | None = None,
+    ) -> None:
         """Read the tables of ``<dataroot>/<version>/`` and build the devkit's reverse indexes.
 
         Raises:
-            ValueError: ``tables`` names a table that nuScenes does not have.
+            ValueError: ``tables`` names a table that nuScenes does not have, or ``keyframes_only`` /
+                ``channels`` are given without the tables they need.
             FileNotFoundError: a table file is missing (:func:`~bevlab.data.nuscenes_records.load_tables`
                 turns this and the other errors into a :class:`~bevlab.errors.DataError`).
             json.JSONDecodeError: a table does not parse.
@@ -96,8 +116,15 @@ class NuScenesTables:
         if unknown:
             raise ValueError(f"tables: {unknown} are not nuScenes tables (known: {', '.join(TABLE_NAMES)})")
         self.table_names = [t for t in TABLE_NAMES if t in tables]
+        if channels is not None and not keyframes_only:
+            raise ValueError("channels: only with keyframes_only=True")
+        if keyframes_only and not {"sample_data", "sensor", "calibrated_sensor"} <= set(self.table_names):
+            raise ValueError("keyframes_only: needs the sample_data, sensor and calibrated_sensor tables")
+        self.keyframes_only = keyframes_only
+        self.channels = None if channels is None else tuple(channels)
         self._token2ind: dict[str, dict[str, int]] = {}
-        for table_name in self.table_names:
+        later = ("ego_pose",) if keyframes_only else ()  # after sample_data: the poses it refers to
+        for table_name in [t for t in self.table_names if t not in later] + [t for t in later if t in tables]:
             setattr(self, table_name, self._load_table(table_name))
         self._make_reverse_index()
 
@@ -107,10 +134,55 @@ class NuScenesTables:
         return str(Path(self.dataroot) / self.version)
 
     def _load_table(self, table_name: str) -> list[dict]:
-        with open(Path(self.table_root) / f"{table_name}.json") as f:
-            table = json.load(f)
+        path = Path(self.table_root) / f"{table_name}.json"
+        if self.keyframes_only and table_name in ("sample_data", "ego_pose"):
+            table = self._load_keyframe_records(table_name, path)
+        else:
+            with open(path) as f:
+                table = json.load(f)
         self._token2ind[table_name] = {record["token"]: i for i, record in enumerate(table)}
         return table
+
+    def _load_keyframe_records(self, table_name: str, path: Path) -> list[dict]:
+        """The keyframe ``sample_data`` (of :attr:`channels`) or the ``ego_pose`` records they refer to.
+
+        Scanned (:mod:`bevlab.data.labels.nuscenes_keyframes`); where the file does not look as the scan
+        expects, read whole and filtered, with the same result. A keyframe whose channel the
+        ``calibrated_sensor`` and ``sensor`` tables cannot tell is kept: the reverse index reports it.
+        """
+        from bevlab.data.labels.nuscenes_keyframes import (
+            ScanError,
+            keyframe_sample_data,
+            records_by_token,
+            sample_data_of,
+        )
+
+        if table_name == "sample_data":
+            other: set[str] = set()
+            if self.channels is not None:
+                channel = {r["token"]: r["channel"] for r in self.sensor}
+                other = {
+                    r["token"] for r in self.calibrated_sensor
+                    if r["sensor_token"] in channel and channel[r["sensor_token"]] not in self.channels
+                }  # fmt: skip
+            try:
+                return keyframe_sample_data(path, other)
+            except ScanError as err:
+                log.warning("%s: %s; reading the whole table", path, err)
+            with open(path) as f:
+                return sample_data_of(json.load(f), other)
+        # a missing or unhashable token: the index reports the record
+        poses = {
+            r["ego_pose_token"] for r in self.sample_data
+            if "ego_pose_token" in r and not isinstance(r["ego_pose_token"], list | dict)
+        }  # fmt: skip
+        try:
+            return records_by_token(path, poses)
+        except ScanError as err:
+            log.warning("%s: %s; reading the whole table", path, err)
+        with open(path) as f:
+            table = json.load(f)
+        return [record for record in table if record["token"] in poses]
 
     def _make_reverse_index(self) -> None:
         """``NuScenes.__make_reverse_index__`` (without the map records' masks), for the tables loaded."""
