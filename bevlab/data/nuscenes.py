@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Sequence
+from functools import partial
 from pathlib import Path
 from typing import Any, Literal
 
@@ -376,7 +377,8 @@ class NuScenesDataModule(ClipDataModule):
         """The split's scenes and their camera keyframes.
 
         They come from the index cache (``bevlab.data.index_cache``) when it holds them, else from the tables
-        (loaded once, then cached). Only this compact index outlives ``setup``: neither the devkit object nor
+        (loaded once, then cached; of ``sample_data`` and ``ego_pose`` only the camera's keyframes). Only
+        this compact index outlives ``setup``: neither the devkit object nor
         the tables reach the datasets (or the DataLoader workers).
         """
         from bevlab.data.index_cache import CameraIndex, cache_path, read_index, write_index
@@ -385,8 +387,9 @@ class NuScenesDataModule(ClipDataModule):
 
         path = cache_path(self.dataroot, self.version, self.camera) if self.cache_index else None
         cached, nusc = read_index(path), None
+        load = partial(load_tables, self.dataroot, self.version, CAMERA_INDEX_TABLES, True, [self.camera])
         if cached is None:
-            nusc = load_tables(self.dataroot, self.version, CAMERA_INDEX_TABLES)
+            nusc = load()
             cached = CameraIndex([s["channel"] for s in nusc.sensor], [s["name"] for s in nusc.scene])
         if self.camera not in cached.channels:
             raise ConfigError(f"camera {self.camera!r} is not a sensor of {self.dataroot}/{self.version}")
@@ -395,7 +398,7 @@ class NuScenesDataModule(ClipDataModule):
         todo = [n for n in wanted if n not in cached.scenes]
         if todo:
             if nusc is None:
-                nusc = load_tables(self.dataroot, self.version, CAMERA_INDEX_TABLES)
+                nusc = load()
             cached.scenes.update(index_scenes(nusc, self.camera, todo))
             del nusc
             write_index(path, cached)

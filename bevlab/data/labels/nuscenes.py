@@ -165,9 +165,13 @@ _STATE: dict = {}
 
 
 def _state(job: _Job):
-    if _STATE.get("key") != (job.dataroot, job.version):
+    """The tables (of ``sample_data`` and ``ego_pose``: the keyframes of the cameras and LiDAR) and maps."""
+    channels = (*job.cameras, LIDAR)
+    key = (job.dataroot, job.version, channels)
+    if _STATE.get("key") != key:
         _STATE.clear()
-        _STATE.update(key=(job.dataroot, job.version), nusc=load_tables(job.dataroot, job.version), maps={})
+        nusc = load_tables(job.dataroot, job.version, keyframes_only=True, channels=channels)
+        _STATE.update(key=key, nusc=nusc, maps={})
     return _STATE["nusc"], _STATE["maps"]
 
 
