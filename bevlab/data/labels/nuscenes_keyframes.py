@@ -132,26 +132,34 @@ def sample_data_of(records: list[dict], other_calibrations: Collection[str] = ()
     return out
 
 
-def _pieces(path: str | Path, chunk_bytes: int) -> Iterator[tuple[bytes, int]]:
+def _pieces(path: str | Path, chunk_bytes: int) -> Iterator[tuple[bytearray, int]]:
     """``(buffer, cut)``: the file in pieces, each ``buffer[:cut]`` ending just after a ``}``.
 
-    What follows the last ``}`` is carried into the next buffer, so that a flat record is whole in one piece.
-    Checks that the file is a JSON list (``[`` first, ``]`` last).
+    What follows the last ``}`` is carried into the next piece, so that a flat record is whole in one. The
+    buffer is reused (read into, not reallocated: a third of the CPU of ``read``): use a piece before asking
+    for the next. Checks that the file is a JSON list (``[`` first, ``]`` last).
     """
-    rest, first = b"", True
-    with open(path, "rb") as f:
-        while chunk := f.read(chunk_bytes):
-            buf = rest + chunk
-            cut = buf.rfind(b"}") + 1
+    buf, size, first = bytearray(2 * chunk_bytes), 0, True
+    with open(path, "rb", buffering=0) as f:
+        while True:
+            if len(buf) - size < chunk_bytes:  # a record longer than a chunk
+                buf.extend(bytes(chunk_bytes))
+            with memoryview(buf) as view, view[size : size + chunk_bytes] as free:
+                n = f.readinto(free)
+            if not n:
+                break
+            size += n
+            cut = buf.rfind(b"}", 0, size) + 1
             if cut == 0:
-                rest = buf
                 continue
             if first:
-                if not _HEAD.match(buf):
+                if not _HEAD.match(buf, 0, size):
                     raise ScanError("it does not start with '[' (not a JSON list)")
                 first = False
             yield buf, cut
-            rest = buf[cut:]
+            buf[: size - cut] = buf[cut:size]
+            size -= cut
+    rest = bytes(buf[:size])
     if first:  # no record at all
         if not _EMPTY.match(rest):
             raise ScanError("it is not a JSON list of objects")
@@ -160,7 +168,7 @@ def _pieces(path: str | Path, chunk_bytes: int) -> Iterator[tuple[bytes, int]]:
         raise ScanError("it does not end with ']' after its last record (truncated?)")
 
 
-def _bounds(buf: bytes, m: re.Match, cut: int) -> tuple[int, int]:
+def _bounds(buf: bytearray, m: re.Match, cut: int) -> tuple[int, int]:
     """``(start, end)`` of the flat record around key match ``m``: from the ``{`` before it past the ``}``."""
     start = buf.rfind(b"{", 0, m.start())
     end = buf.find(b"}", m.end(), cut) + 1
@@ -169,7 +177,7 @@ def _bounds(buf: bytes, m: re.Match, cut: int) -> tuple[int, int]:
     return start, end
 
 
-def _record(buf: bytes, start: int, end: int, key: str) -> dict:
+def _record(buf: bytearray, start: int, end: int, key: str) -> dict:
     """``buf[start:end]`` decoded and checked: a record of the top-level list, holding ``key``."""
     i = start - 1
     while i >= 0 and buf[i] in _SPACE:
