@@ -9,9 +9,9 @@ of the same shape (the same records per scene; PON train and val scenes both pre
 
 Where the content comes from: a *base* synthetic world (:func:`bevlab.data.synth.generate`, 4 scenes of 41
 keyframes, one per location) is rendered once into ``<out>/.bevlab_scale_base/``. Scale scene ``i`` replays
-base scene ``log(i) % 4``: its keyframe ego poses, calibration and annotations (a subset of its tracks, some
-split into two instances, to match the real annotation and instance counts), with new tokens and
-timestamps. The CAM_FRONT and LIDAR_TOP keyframe files are hard links (one per record, real-style names
+base scene ``log(i) % 4``: its keyframe ego poses, calibration and annotations (the longest of its tracks and
+of copies of them moved aside, some split into two instances, to match the real annotation and instance
+counts), with new tokens and timestamps. The CAM_FRONT and LIDAR_TOP keyframe files are hard links (one per record, real-style names
 under ``samples/``) to the base's files, so every keyframe bevlab reads is a real, consistent image and
 sweep; every other ``sample_data`` record (other cameras, sweeps, radars) names a file of the small pool
 (the base's images and clouds; radar records a placeholder file, bevlab never reads radar). The disk cost is
@@ -78,7 +78,7 @@ FIRST_TIMESTAMP_US = 1_530_000_000_000_000
 BASE_DIR = ".bevlab_scale_base"
 BASE_VERSION = "v1.0-base"
 MANIFEST = "bevlab_scale.json"
-SCALE_VERSION = "1"
+SCALE_VERSION = "2"
 """Bumped when the same arguments would write different tables."""
 BASE_PARAMS = SynthParams(
     scenes=4, samples_per_scene=41, image_size=(450, 800), av2_image_size=(512, 388), blocks=(4, 5)
@@ -419,26 +419,28 @@ class _SceneWriter:
     def _annotations(self, i: int, b: _BaseScene, samples: list[str], rows) -> None:
         """Fill the ``instance`` and ``sample_annotation`` rows of scale scene ``i`` from base scene ``b``.
 
-        A subset of the base tracks holding ``annotations[i]`` boxes (when the base scene has fewer, copies of
-        its tracks moved by multiples of (37, -23) m follow), split into ``instances[i]`` instances.
+        The longest of the base tracks and of their copies moved by multiples of (37, -23) m, holding
+        ``annotations[i]`` boxes (the last one cut short): as few tracks as that takes (within 3 % of the real
+        instance count at full size, where the old order, copies only after every base track, was 3.1 %
+        over), then split into ``instances[i]`` instances.
         """
         k_count, want_anns, want_inst = len(samples), self.annotations[i], self.instances[i]
         rng = np.random.default_rng([self.seed, i])
         tracks: list[tuple[str, list[tuple[int, dict]]]] = []
-        draw = rng.permutation(len(b.tracks))  # longest tracks first (ties in random order): fewest instances
-        count, order = 0, sorted(draw, key=lambda t: -len([p for p in b.tracks[t] if p[0] < k_count]))
-        for copy in range(8):  # copies of tracks (moved) when the base scene has too few boxes
-            for t in order:
-                track = [p for p in b.tracks[t] if p[0] < k_count][: want_anns - count]
-                if copy:
-                    shift = np.array([37.0, -23.0, 0.0]) * copy
-                    track = [(k, {**a, "translation": (np.asarray(a["translation"]) + shift).tolist()})
-                             for k, a in track]  # fmt: skip
-                if track:
-                    tracks.append((b.categories[t], track))
-                    count += len(track)
-                if count >= want_anns:
-                    break
+        draw = rng.permutation(len(b.tracks))
+        length = {t: len([p for p in b.tracks[t] if p[0] < k_count]) for t in draw}
+        # longest tracks first (ties in random order), over the base tracks and their copies (moved by
+        # multiples of (37, -23) m, for a base scene with too few boxes): the fewest instances
+        count, order = 0, sorted(((copy, t) for copy in range(8) for t in draw), key=lambda c: -length[c[1]])
+        for copy, t in order:
+            track = [p for p in b.tracks[t] if p[0] < k_count][: want_anns - count]
+            if copy:
+                shift = np.array([37.0, -23.0, 0.0]) * copy
+                track = [(k, {**a, "translation": (np.asarray(a["translation"]) + shift).tolist()})
+                         for k, a in track]  # fmt: skip
+            if track:
+                tracks.append((b.categories[t], track))
+                count += len(track)
             if count >= want_anns:
                 break
         while len(tracks) < want_inst:

@@ -65,7 +65,7 @@ def test_counts_are_the_scaled_real_ones(scale_root):
     _, counts = scale_root
     expected = ScaleShape(SCENES).expected()
     for table, n in counts.items():
-        tolerance = 0.05 * expected[table] if table == "instance" else 0  # instances: tracks are whole
+        tolerance = 0.03 * expected[table] if table == "instance" else 0  # instances: tracks are whole
         assert abs(n - expected[table]) <= tolerance, table
     assert counts["sample"] == round(34149 * SCENES / 850)
     assert counts["sample_data"] / counts["sample"] == pytest.approx(2631083 / 34149, rel=0.01)
@@ -136,3 +136,25 @@ def test_prepare_and_the_data_module_work_on_it(scale_root, tmp_path, monkeypatc
         changed = NuScenesDataModule(dataroot=str(root), version=VERSION, labels=str(labels))
         with pytest.raises(AssertionError, match="loaded again"):
             changed.setup("fit")
+
+
+
+@pytest.mark.parametrize("short", [0, 5])
+def test_the_fewest_tracks_hold_a_scenes_boxes(short):
+    """A base scene with few long and many short tracks, too few boxes (copies needed): the longest tracks and
+    copies come first, so a scene has its share of the real instance count (the old order, every base track
+    before any copy, took 107 tracks for 75 instances; at full size 3.1 % more instances than the real)."""
+    from types import SimpleNamespace
+
+    from bevlab.data.synth.scale import _SceneWriter
+
+    shape = ScaleShape(850)
+    writer = _SceneWriter(None, [], shape, 0)
+    k_count = writer.keyframes[0]
+    tracks = [[(k, {"translation": [float(t), 0.0, 0.0]}) for k in range(k_count)] for t in range(12)]
+    tracks += [[(k, {"translation": [float(t), 9.0, 0.0]}) for k in range(short)] for t in range(60)]
+    base = SimpleNamespace(tracks=tracks, categories=["car"] * len(tracks))
+    rows: dict[str, list] = {"instance": []}
+    writer._annotations(0, base, [f"s{k}" for k in range(k_count)], rows)
+    assert len(rows["sample_annotation"]) == writer.annotations[0]
+    assert len(rows["instance"]) == writer.instances[0]
