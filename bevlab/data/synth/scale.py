@@ -11,11 +11,12 @@ Where the content comes from: a *base* synthetic world (:func:`bevlab.data.synth
 keyframes, one per location) is rendered once into ``<out>/.bevlab_scale_base/``. Scale scene ``i`` replays
 base scene ``log(i) % 4``: its keyframe ego poses, calibration and annotations (the longest of its tracks and
 of copies of them moved aside, some split into two instances, to match the real annotation and instance
-counts), with new tokens and timestamps. The CAM_FRONT and LIDAR_TOP keyframe files are hard links (one per record, real-style names
-under ``samples/``) to the base's files, so every keyframe bevlab reads is a real, consistent image and
-sweep; every other ``sample_data`` record (other cameras, sweeps, radars) names a file of the small pool
-(the base's images and clouds; radar records a placeholder file, bevlab never reads radar). The disk cost is
-the tables (~1.6 GB) and the base (~0.1 GB). Sweep ego poses are interpolated between keyframes.
+counts), with new tokens and timestamps. The CAM_FRONT and LIDAR_TOP keyframe files are hard links (one
+per record, real-style names under ``samples/``) to the base's files, so every keyframe bevlab reads is a
+real, consistent image and sweep; every other ``sample_data`` record (other cameras, sweeps, radars) names
+a file of the small pool (the base's images and clouds; radar records a placeholder file, bevlab never reads
+radar). The disk cost is the tables (~1.6 GB) and the base (~0.1 GB). Sweep ego poses are interpolated
+between keyframes.
 
 Tables are streamed to disk scene by scene (constant memory), one JSON record per line.
 """
