@@ -8,7 +8,8 @@ On a scale dataroot (:mod:`bevlab.data.synth.scale`, written into ``<root>/train
 tables' record counts, images and sweeps shared) it measures, each in a fresh process:
 
 - ``load``: ``NuScenes(version, dataroot)`` (nuscenes-devkit) and bevlab's devkit-free
-  :class:`~bevlab.data.labels.nuscenes_tables.NuScenesTables`: wall time and peak RSS.
+  :class:`~bevlab.data.labels.nuscenes_tables.NuScenesTables` (all tables, and what ``setup`` reads: the seven
+  of a camera index, CAM_FRONT keyframes only): wall time and peak RSS.
 - ``prepare``: ``bevlab prepare nuscenes`` (CAM_FRONT) over ``--prepare-scenes`` scenes (every k-th scene,
   a stated fraction; keyframes/s extrapolated to all keyframes) with 1 and 2 processes, and over a tenth of
   them: peak memory of the process tree (sum of USS) must not grow with the keyframes labelled.
@@ -158,6 +159,15 @@ def child(argv: list[str]) -> None:
 
         load_tables(root, VERSION)
         print(json.dumps({"seconds": time.perf_counter() - start, "cpu": time.process_time()}))
+    elif mode == "load-keyframes":  # what NuScenesDataModule.setup reads for a CAM_FRONT index
+        start = time.perf_counter()
+        from bevlab.data.labels.nuscenes_tables import CAMERA_INDEX_TABLES
+        from bevlab.data.nuscenes_records import load_tables
+
+        nusc = load_tables(root, VERSION, CAMERA_INDEX_TABLES, keyframes_only=True, channels=["CAM_FRONT"])
+        counts = {t: len(getattr(nusc, t)) for t in ("sample_data", "ego_pose")}
+        seconds = time.perf_counter() - start
+        print(json.dumps({"seconds": seconds, "cpu": time.process_time(), "counts": counts}))
     elif mode == "loading":
         loading_child(root, argv[2], int(argv[3]), [int(w) for w in argv[4].split(",")])
     else:
@@ -249,6 +259,10 @@ def load(root: Path) -> None:
     tb = run_child(["load-tables", str(root)])
     row("NuScenesTables load (bevlab, devkit-free)",
         f"{tb['seconds']:.1f} s (CPU {tb['cpu']:.1f} s), peak RSS {tb['peak_rss_mb'] / 1024:.2f} GiB",
+        "")  # fmt: skip
+    kf = run_child(["load-keyframes", str(root)])
+    row(f"  7 tables, CAM_FRONT keyframes only ({kf['counts']['sample_data']} sample_data)",
+        f"{kf['seconds']:.1f} s (CPU {kf['cpu']:.1f} s), peak RSS {kf['peak_rss_mb'] / 1024:.2f} GiB",
         "")  # fmt: skip
 
 
