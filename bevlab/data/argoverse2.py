@@ -11,7 +11,9 @@ are Argoverse 2's own train / val / test folders; the test stage is the val fold
 
 from __future__ import annotations
 
+import fnmatch
 import logging
+import os
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -41,26 +43,101 @@ def default_labels(root: str | Path) -> Path:
     return root.parent / f"{root.name}-labels"
 
 
-def index_logs(split_dir: Path, logs: Sequence[str], camera: str, every: int) -> dict[str, list[FrameRecord]]:
-    """The labelled frames of each log, in time order, with their poses in the city frame."""
+AV2_INDEX_FORMAT = 1
+"""Bumped whenever what :func:`index_logs` makes of a log's files changes (its cache,
+:mod:`~bevlab.data.index_cache`, is then rebuilt)."""
+GROUND_RASTER_FILES = ("*_ground_height_surface____*.npy", "*___img_Sim2_city.json")
+"""The files of a log's ``map/`` folder that av2's ``GroundHeightLayer`` reads (its glob patterns)."""
+
+
+def log_inputs(split_dir: Path, log_id: str, camera: str) -> list[Path]:
+    """The files and folders :func:`index_logs` reads for a log: what its cache entry is keyed by.
+
+    They are the pose table, both calibration tables, the LiDAR folder and the camera's folder (listed: their
+    modification time changes when a file is added, removed or renamed), the ``map/`` folder and its
+    ground-height raster files. A missing ``map/`` folder is still named (so the stats fail and the log is
+    indexed, with the error that gives).
+    """
+    log_dir = split_dir / log_id
+    map_dir = log_dir / "map"
+    try:
+        with os.scandir(map_dir) as entries:
+            names = sorted(e.name for e in entries)
+    except OSError:
+        names = []
+    ground = [map_dir / n for n in names if any(fnmatch.fnmatchcase(n, p) for p in GROUND_RASTER_FILES)]
+    return [
+        log_dir / "city_SE3_egovehicle.feather",
+        log_dir / "calibration" / "intrinsics.feather",
+        log_dir / "calibration" / "egovehicle_SE3_sensor.feather",
+        log_dir / "sensors" / "lidar",
+        log_dir / "sensors" / "cameras" / camera,
+        map_dir,
+        *ground,
+    ]
+
+
+def index_logs(
+    split_dir: Path, logs: Sequence[str], camera: str, every: int, *, cache: bool = False
+) -> dict[str, list[FrameRecord]]:
+    """The labelled frames of each log, in time order, with their poses in the city frame.
+
+    Args:
+        split_dir: the split folder holding the logs (``<root>/train``, ...).
+        logs: the log ids (folder names) to index.
+        camera: the camera of the frames.
+        every: the label folder's ``every`` (every ``every``-th LiDAR sweep is a frame).
+        cache: read the logs whose inputs (:func:`log_inputs`) are unchanged from the split's index cache in
+            the data home (:mod:`bevlab.data.index_cache`), index the others and write them back.
+
+    Raises:
+        DataError: a log's pose or calibration file is missing or broken.
+        ValueError: a log has no LiDAR sweep or no ground-height raster.
+    """
+    if not cache:
+        return {log_id: _index_log(split_dir, log_id, camera, every) for log_id in logs}
+    from bevlab.data import index_cache as ic
+
+    key = ["argoverse2", ic.INDEX_FORMAT, AV2_INDEX_FORMAT, split_dir.absolute(), camera, every]
+    path = ic.cache_file(key)
+    cached = ic.read_cache(path, ic.Av2SplitIndex) or ic.Av2SplitIndex()
+    out: dict[str, list[FrameRecord]] = {}
+    built = 0
+    for log_id in logs:
+        inputs = ic.input_stats(log_inputs(split_dir, log_id, camera))
+        entry = cached.logs.get(log_id)
+        if entry is not None and inputs is not None and entry.inputs == inputs:
+            out[log_id] = entry.frames
+            continue
+        out[log_id] = _index_log(split_dir, log_id, camera, every)
+        built += 1
+        if inputs is None:  # an input that cannot be stat'ed: nothing to key the entry by
+            cached.logs.pop(log_id, None)
+        else:
+            cached.logs[log_id] = ic.Av2LogIndex(inputs, out[log_id])
+    if built:
+        ic.write_cache(path, cached)
+    log.info("indexed %d of %d logs of %s (the others: from the index cache %s)", built, len(out), split_dir,
+             path)  # fmt: skip
+    return out
+
+
+def _index_log(split_dir: Path, log_id: str, camera: str, every: int) -> list[FrameRecord]:
     from bevlab.data.labels.argoverse2 import Av2Log, log_frames
 
-    out: dict[str, list[FrameRecord]] = {}
-    for log_id in logs:
-        data = Av2Log(split_dir, log_id, camera)
-        out[log_id] = [
-            FrameRecord(
-                token=f.key,
-                image=str(f.image.absolute()),
-                image_hw=data.image_hw,
-                intrinsics=data.intrinsics,
-                world_from_cam=data.city_from_cam(f.image_ts),
-                world_from_ground=data.city_from_ground(f.image_ts),
-                distortion=data.distortion,
-            )
-            for f in log_frames(split_dir, log_id, camera, every)
-        ]
-    return out
+    data = Av2Log(split_dir, log_id, camera)
+    return [
+        FrameRecord(
+            token=f.key,
+            image=str(f.image.absolute()),
+            image_hw=data.image_hw,
+            intrinsics=data.intrinsics,
+            world_from_cam=data.city_from_cam(f.image_ts),
+            world_from_ground=data.city_from_ground(f.image_ts),
+            distortion=data.distortion,
+        )
+        for f in log_frames(split_dir, log_id, camera, every)
+    ]
 
 
 class Argoverse2DataModule(ClipDataModule):
@@ -81,6 +158,10 @@ class Argoverse2DataModule(ClipDataModule):
         classes: ``static`` (drivable_area, ped_crossing, lane + occlusion), ``static_object`` (PON's
             Argoverse classes: drivable_area + 7 objects) or a list of names (static classes, objects,
             occlusion).
+        cache_index: keep each split's frame index in the data home (:mod:`bevlab.data.index_cache`), so
+            that a later ``setup`` reads a log's pose table, calibration, ground raster and folder listings
+            only when one of them changed (their size or modification time; an added or removed image changes
+            its folder's).
         **kwargs: the clip, loader and augmentation options (``train_num_frames``, ``train_gap``,
             ``batch_size``, ``on_bad_sample``, ...) of :class:`~bevlab.data.clip_datamodule.ClipDataModule`;
             gaps count labelled frames (0.5 s apart with ``bevlab prepare argoverse2``'s default
@@ -99,6 +180,7 @@ class Argoverse2DataModule(ClipDataModule):
         camera: str = "ring_front_center",
         image_size: tuple[int, int] = (128, 96),
         classes: str | list[str] = "static",
+        cache_index: bool = True,
         **kwargs: Any,
     ) -> None:
         """Check the options; nothing is read from disk until ``prepare_data`` or ``setup``.
@@ -122,6 +204,7 @@ class Argoverse2DataModule(ClipDataModule):
         self.root, self.camera = data_path(root), camera
         self.labels_dir = data_path(labels) if labels else default_labels(self.root)
         self.logs = {"train": train_logs, "val": val_logs, "test": test_logs}
+        self.cache_index = cache_index
 
     # data on disk
     @property
@@ -253,7 +336,7 @@ class Argoverse2DataModule(ClipDataModule):
             split_dir = self.root / name
             if not split_dir.is_dir():
                 raise DataError(f"root {self.root} has no {name}/ folder (the labels {self.labels_dir} do)")
-            index = index_logs(split_dir, logs, self.camera, every)
+            index = index_logs(split_dir, logs, self.camera, every, cache=self.cache_index)
             reader = self._reader(name)
             missing = [r.token for recs in index.values() for r in recs if not reader.path(r.token).is_file()]
             if missing:
@@ -300,4 +383,11 @@ class Argoverse2DataModule(ClipDataModule):
         return dict(self._frequencies)
 
 
-__all__ = ["DEFAULT_ROOT", "Argoverse2DataModule", "default_labels", "index_logs"]
+__all__ = [
+    "AV2_INDEX_FORMAT",
+    "DEFAULT_ROOT",
+    "Argoverse2DataModule",
+    "default_labels",
+    "index_logs",
+    "log_inputs",
+]
