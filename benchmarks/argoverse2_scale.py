@@ -10,8 +10,10 @@ world, label folders hard-linked from the base's labels) it measures, each in a 
 
 - ``av2``: ``AV2SensorDataLoader(train, train)`` (av2's own index of the split, what a user of av2 waits
   for): wall time and peak RSS.
-- ``loading``: ``Argoverse2DataModule.setup`` (bound 60 s; Argoverse 2 has no index cache, so a second
-  ``setup`` in the same process does the same work again on a warm file cache), the first training batch,
+- ``loading``: ``Argoverse2DataModule.setup`` (bound 60 s) in a data home of its own (``<root>/../data-home``)
+  whose index cache is emptied first, so the first ``setup`` indexes every log and writes the cache; a second
+  ``setup`` in the same process, which reads it; one in a new process (what a later run or a DDP process
+  pays; the imports before it are timed apart); the first training batch,
   then RSS and USS of the main process and of each DataLoader worker after ``--batches`` batches with 0, 2, 4
   workers, on the full root and on a small root of ``--small-logs`` train logs (and a proportional val
   split) of the same shape: a worker's USS must not grow with the dataset (bound: full <= small + 64 MiB).
@@ -25,6 +27,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import subprocess
 import sys
 import time
@@ -65,6 +68,11 @@ def run_child(args: list[str]) -> dict:
 
 
 # ------------------------------------------------------------------------------------------- child modes
+def data_home(root: str | Path) -> Path:
+    """The data home of the children on ``root`` (only the index cache is in it)."""
+    return Path(root).parent / "data-home"
+
+
 def child(argv: list[str]) -> None:
     mode, root = argv[0], argv[1]
     if mode == "av2":
@@ -74,6 +82,16 @@ def child(argv: list[str]) -> None:
         loader = AV2SensorDataLoader(Path(root) / "train", Path(root) / "train")
         print(json.dumps({"seconds": time.perf_counter() - start, "cpu": time.process_time(),
                           "logs": len(loader.get_log_ids())}))  # fmt: skip
+    elif mode == "setup":
+        start = time.perf_counter()
+        from bevlab.data.argoverse2 import Argoverse2DataModule
+
+        imports, cpu = time.perf_counter() - start, time.process_time()
+        os.environ["BEVLAB_DATA"] = str(data_home(root))
+        start = time.perf_counter()
+        Argoverse2DataModule(root=root, num_workers=0, batch_size=2).setup("fit")
+        print(json.dumps({"seconds": time.perf_counter() - start, "cpu": time.process_time() - cpu,
+                          "imports_s": imports}))  # fmt: skip
     elif mode == "loading":
         loading_child(root, int(argv[2]), [int(w) for w in argv[3].split(",")])
     else:
@@ -88,6 +106,9 @@ def loading_child(root: str, batches: int, workers: list[int]) -> None:
     from bevlab.data.argoverse2 import Argoverse2DataModule
 
     torch.set_num_threads(1)
+    home = data_home(root)  # the index cache's home: emptied, so the first setup indexes every log
+    shutil.rmtree(home / "index", ignore_errors=True)
+    os.environ["BEVLAB_DATA"] = str(home)
     out: dict = {}
     start = time.perf_counter()
     dm = Argoverse2DataModule(root=root, num_workers=0, batch_size=2)
@@ -157,9 +178,15 @@ def loading(root: Path, batches: int, workers: list[int], tag: str) -> dict:
     row(f"[{tag}] Argoverse2DataModule.setup ({r['train_logs']} train logs, {r['train_frames']} frames, "
         f"{r['train_clips']} clips)", f"{r['setup_s']:.1f} s (CPU incl. imports {r['setup_cpu_s']:.1f} s)",
         f"< {SETUP_BOUND_S:.0f} s", _ok(r["setup_s"] < SETUP_BOUND_S))  # fmt: skip
-    row(f"[{tag}] setup again (no index cache; warm file cache)",
+    row(f"[{tag}] setup again (reads the index cache; warm file cache)",
         f"{r['setup_again_s']:.1f} s (CPU {r['setup_again_cpu_s']:.1f} s)",
         f"< {SETUP_BOUND_S:.0f} s", _ok(r["setup_again_s"] < SETUP_BOUND_S))  # fmt: skip
+    fresh = run_child(["setup", str(root)])
+    r["setup_new_process"] = fresh
+    row(f"[{tag}] setup in a new process (reads the index cache)",
+        f"{fresh['seconds']:.1f} s (CPU {fresh['cpu']:.1f} s; imports before it {fresh['imports_s']:.1f} s)",
+        f"< {SETUP_BOUND_S:.0f} s",
+        _ok(fresh["seconds"] < SETUP_BOUND_S))  # fmt: skip
     row(f"[{tag}] peak RSS of the process (setups, batches)", f"{r['peak_rss_mb']:.0f} MiB", "")
     m = r["main_after_setup"]
     row(f"[{tag}] main process after setup", f"RSS {m['rss']:.0f} MiB, USS {m['uss']:.0f} MiB", "")
