@@ -92,6 +92,7 @@ def index_logs(
 
     Raises:
         DataError: a log's pose or calibration file is missing or broken.
+        ConfigError: a log has no ``camera``.
         ValueError: a log has no LiDAR sweep or no ground-height raster.
     """
     if not cache:
