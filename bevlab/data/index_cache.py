@@ -17,6 +17,7 @@ or written is ignored (logged), never an error.
 
 from __future__ import annotations
 
+import gc
 import hashlib
 import logging
 import os
@@ -69,12 +70,17 @@ def read_cache(path: Path | None, kind: type[T]) -> T | None:
     """
     if path is None or not path.is_file():
         return None
+    collecting = gc.isenabled()
+    gc.disable()  # unpickling makes ~100 k objects, none of them garbage: the collector's passes took 60 %
     try:
         with open(path, "rb") as f:
             obj = pickle.load(f)
     except Exception as err:  # noqa: BLE001 - a broken cache is rebuilt, never an error
         log.info("ignoring the unreadable index cache %s (%s)", path, err)
         return None
+    finally:
+        if collecting:
+            gc.enable()
     if not isinstance(obj, kind):
         log.info("ignoring the index cache %s: a %s, not a %s", path, type(obj).__name__, kind.__name__)
         return None
