@@ -40,31 +40,18 @@ from benchmarks.nuscenes_scale import (  # noqa: E402
     ROWS,
     SETUP_BOUND_S,
     USS_GROWTH_BOUND_MB,
-    TreePeak,
     _ok,
-    children,
-    cpu_of_children,
-    env,
     load_average,
-    memory_mb,
+    measure_batches,
+    report_batches,
     row,
 )
+from benchmarks.nuscenes_scale import run_child as nuscenes_run_child  # noqa: E402
 
 
 def run_child(args: list[str]) -> dict:
-    """This script's ``--child`` mode in a fresh process; its last stdout line is JSON."""
-    start, cpu = time.perf_counter(), cpu_of_children()
-    proc = subprocess.Popen([sys.executable, __file__, "--child", *args], env=env(), stdout=subprocess.PIPE,
-                            text=True)  # fmt: skip
-    peak = TreePeak(proc.pid)
-    out, _ = proc.communicate()
-    peak.stop()
-    if proc.returncode != 0:
-        raise SystemExit(f"child {args} failed (exit {proc.returncode})")
-    result = json.loads(out.strip().splitlines()[-1])
-    result.update(wall_s=time.perf_counter() - start, peak_rss_mb=peak.peak_rss,
-                  cpu_s=cpu_of_children() - cpu)  # fmt: skip
-    return result
+    """This script's ``--child`` mode in a fresh process (:func:`benchmarks.nuscenes_scale.run_child`)."""
+    return nuscenes_run_child(args, script=__file__)
 
 
 # ------------------------------------------------------------------------------------------- child modes
@@ -125,28 +112,7 @@ def loading_child(root: str, batches: int, workers: list[int]) -> None:
     out["train_clips"] = len(dm.dataset("train"))
     out["train_logs"] = len(dm.dataset("train").scenes)
     out["train_frames"] = sum(len(v) for v in dm.dataset("train").scenes.values())
-    gc.collect()
-    out["main_after_setup"] = memory_mb(os.getpid())
-    start = time.perf_counter()
-    next(iter(dm.train_dataloader()))
-    out["first_batch_s"] = time.perf_counter() - start
-    out["workers"] = {}
-    for w in workers:
-        dm.num_workers = w
-        loader = dm.train_dataloader()
-        it = iter(loader)
-        start = time.perf_counter()
-        for _ in range(batches):
-            next(it)
-        seconds = time.perf_counter() - start
-        out["workers"][str(w)] = {
-            "seconds": seconds,
-            "main": memory_mb(os.getpid()),
-            "workers": [memory_mb(p) for p in children(os.getpid())],
-        }
-        del it, loader
-        gc.collect()
-        time.sleep(1.0)
+    measure_batches(dm, batches, workers, out)
     print(json.dumps(out))
 
 
@@ -188,17 +154,7 @@ def loading(root: Path, batches: int, workers: list[int], tag: str) -> dict:
         f"< {SETUP_BOUND_S:.0f} s",
         _ok(fresh["seconds"] < SETUP_BOUND_S))  # fmt: skip
     row(f"[{tag}] peak RSS of the process (setups, batches)", f"{r['peak_rss_mb']:.0f} MiB", "")
-    m = r["main_after_setup"]
-    row(f"[{tag}] main process after setup", f"RSS {m['rss']:.0f} MiB, USS {m['uss']:.0f} MiB", "")
-    row(f"[{tag}] first training batch", f"{r['first_batch_s']:.2f} s", "")
-    row(f"[{tag}] CPU of the whole child", f"{r['cpu_s']:.0f} s", "")
-    for w, res in r["workers"].items():
-        main = res["main"]
-        row(f"[{tag}] {batches} batches, {w} workers ({res['seconds']:.1f} s)",
-            f"main RSS {main['rss']:.0f} / USS {main['uss']:.0f} MiB", "")  # fmt: skip
-        if res["workers"]:
-            figs = ", ".join(f"RSS {x['rss']:.0f} / USS {x['uss']:.0f}" for x in res["workers"])
-            row(f"[{tag}]   each worker (MiB)", figs, "")
+    report_batches(r, batches, tag)
     return r
 
 

@@ -124,10 +124,10 @@ def cpu_of_children() -> float:
     return r.ru_utime + r.ru_stime
 
 
-def run_child(args: list[str]) -> dict:
-    """This script's ``--child`` mode in a fresh process; its last stdout line is JSON."""
+def run_child(args: list[str], script: str = __file__) -> dict:
+    """A ``--child`` mode of ``script`` (this one by default) in a fresh process; its last line is JSON."""
     start, cpu = time.perf_counter(), cpu_of_children()
-    proc = subprocess.Popen([sys.executable, __file__, "--child", *args], env=env(), stdout=subprocess.PIPE,
+    proc = subprocess.Popen([sys.executable, script, "--child", *args], env=env(), stdout=subprocess.PIPE,
                             text=True)  # fmt: skip
     peak = TreePeak(proc.pid)
     out, _ = proc.communicate()
@@ -174,6 +174,50 @@ def child(argv: list[str]) -> None:
         raise SystemExit(f"unknown child mode {mode}")
 
 
+def measure_batches(dm, batches: int, workers: list[int], out: dict) -> None:
+    """Into ``out``: memory after setup, the first batch, then ``batches`` batches with each worker count
+    (seconds, RSS / USS of the main process and of each worker)."""
+    import gc
+
+    gc.collect()
+    out["main_after_setup"] = memory_mb(os.getpid())
+    start = time.perf_counter()
+    next(iter(dm.train_dataloader()))
+    out["first_batch_s"] = time.perf_counter() - start
+    out["workers"] = {}
+    for w in workers:
+        dm.num_workers = w
+        loader = dm.train_dataloader()
+        it = iter(loader)
+        start = time.perf_counter()
+        for _ in range(batches):
+            next(it)
+        seconds = time.perf_counter() - start
+        out["workers"][str(w)] = {
+            "seconds": seconds,
+            "main": memory_mb(os.getpid()),
+            "workers": [memory_mb(p) for p in children(os.getpid())],
+        }
+        del it, loader
+        gc.collect()
+        time.sleep(1.0)
+
+
+def report_batches(r: dict, batches: int, tag: str) -> None:
+    """The rows of :func:`measure_batches`' figures (and the child's CPU) of one root."""
+    m = r["main_after_setup"]
+    row(f"[{tag}] main process after setup", f"RSS {m['rss']:.0f} MiB, USS {m['uss']:.0f} MiB", "")
+    row(f"[{tag}] first training batch", f"{r['first_batch_s']:.2f} s", "")
+    row(f"[{tag}] CPU of the whole child (setups, batches)", f"{r['cpu_s']:.0f} s", "")
+    for w, res in r["workers"].items():
+        main = res["main"]
+        row(f"[{tag}] {batches} batches, {w} workers ({res['seconds']:.1f} s)",
+            f"main RSS {main['rss']:.0f} / USS {main['uss']:.0f} MiB", "")  # fmt: skip
+        if res["workers"]:
+            figs = ", ".join(f"RSS {x['rss']:.0f} / USS {x['uss']:.0f}" for x in res["workers"])
+            row(f"[{tag}]   each worker (MiB)", figs, "")
+
+
 def loading_child(root: str, labels: str, batches: int, workers: list[int]) -> None:
     import gc
     import shutil
@@ -199,29 +243,7 @@ def loading_child(root: str, labels: str, batches: int, workers: list[int]) -> N
     dm.setup("fit")
     out["setup_cached_s"] = time.perf_counter() - start  # warm: reads the index cache
     out["train_clips"] = len(dm.dataset("train"))
-    gc.collect()
-    out["main_after_setup"] = memory_mb(os.getpid())
-    start = time.perf_counter()
-    next(iter(dm.train_dataloader()))
-    out["first_batch_s"] = time.perf_counter() - start
-    out["workers"] = {}
-    for w in workers:
-        dm.num_workers = w
-        loader = dm.train_dataloader()
-        it = iter(loader)
-        start = time.perf_counter()
-        for _ in range(batches):
-            next(it)
-        seconds = time.perf_counter() - start
-        procs = children(os.getpid())
-        out["workers"][str(w)] = {
-            "seconds": seconds,
-            "main": memory_mb(os.getpid()),
-            "workers": [memory_mb(p) for p in procs],
-        }
-        del it, loader
-        gc.collect()
-        time.sleep(1.0)
+    measure_batches(dm, batches, workers, out)
     print(json.dumps(out))
 
 
@@ -386,17 +408,7 @@ def loading(root: Path, labels: Path, batches: int, workers: list[int], tag: str
         row(f"[{tag}] NuScenesDataModule.setup again (index cache)", f"{r['setup_cached_s']:.1f} s",
             f"< {SETUP_BOUND_S:.0f} s", _ok(r["setup_cached_s"] < SETUP_BOUND_S))  # fmt: skip
     row(f"[{tag}] peak RSS of the process (setup)", f"{r['peak_rss_mb'] / 1024:.2f} GiB", "")
-    m = r["main_after_setup"]
-    row(f"[{tag}] main process after setup", f"RSS {m['rss']:.0f} MiB, USS {m['uss']:.0f} MiB", "")
-    row(f"[{tag}] first training batch", f"{r['first_batch_s']:.2f} s", "")
-    row(f"[{tag}] CPU of the whole child (setups, batches)", f"{r['cpu_s']:.0f} s", "")
-    for w, res in r["workers"].items():
-        main = res["main"]
-        figs = ", ".join(f"RSS {x['rss']:.0f} / USS {x['uss']:.0f}" for x in res["workers"]) or "-"
-        row(f"[{tag}] {batches} batches, {w} workers ({res['seconds']:.1f} s)",
-            f"main RSS {main['rss']:.0f} / USS {main['uss']:.0f} MiB", "")  # fmt: skip
-        if res["workers"]:
-            row(f"[{tag}]   each worker (MiB)", figs, "")
+    report_batches(r, batches, tag)
     return r
 
 
