@@ -20,6 +20,7 @@ from __future__ import annotations
 import json
 import logging
 from collections.abc import Sequence
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -165,24 +166,25 @@ class NuScenesTables:
                     r["token"] for r in self.calibrated_sensor
                     if r["sensor_token"] in channel and channel[r["sensor_token"]] not in self.channels
                 }  # fmt: skip
-            try:
-                return keyframe_sample_data(path, other)
-            except ScanError as err:
-                log.warning("%s: %s; reading the whole table", path, err)
-            with open(path) as f:
-                return sample_data_of(json.load(f), other)
-        # a missing or unhashable token: the index reports the record
-        poses = {
-            r["ego_pose_token"] for r in self.sample_data
-            if "ego_pose_token" in r and not isinstance(r["ego_pose_token"], list | dict)
-        }  # fmt: skip
+            scan = partial(keyframe_sample_data, path, other)
+            select = partial(sample_data_of, other_calibrations=other)
+        else:
+            # a missing or unhashable token: the index reports the record
+            poses = {
+                r["ego_pose_token"] for r in self.sample_data
+                if "ego_pose_token" in r and not isinstance(r["ego_pose_token"], list | dict)
+            }  # fmt: skip
+            scan = partial(records_by_token, path, poses)
+
+            def select(table: list[dict]) -> list[dict]:
+                return [record for record in table if record["token"] in poses]
+
         try:
-            return records_by_token(path, poses)
+            return scan()
         except ScanError as err:
             log.warning("%s: %s; reading the whole table", path, err)
         with open(path) as f:
-            table = json.load(f)
-        return [record for record in table if record["token"] in poses]
+            return select(json.load(f))
 
     def _make_reverse_index(self) -> None:
         """``NuScenes.__make_reverse_index__`` (without the map records' masks), for the tables loaded."""
